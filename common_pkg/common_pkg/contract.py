@@ -1,0 +1,94 @@
+"""
+The system contract's names: topics, frames, the default scenario and band colour.
+
+Every package imports these instead of spelling them, so that a name changes in one place.
+Pure data (no ROS import). Mono, one-instrument scenarios use exactly the names below; the
+per-arm helpers give the same names for another arm (``PSM2``).
+
+The contract, in short:
+
+- The simulator publishes ``/clock``, the camera image (rgb8, sensor-data QoS) and its
+  camera info with the same stamp, and the joint states of every arm (dVRK names, one message
+  per camera frame with that frame's stamp).
+- The kinematics node publishes the truth pose of the marker (the centre of the instrument's
+  coloured band, x along the shaft toward the tip) and of the tool tip, in the camera's
+  optical frame (REP 103: z forward, x right, y down), stamp = joint-state stamp.
+- The tracker publishes its estimate of the marker pose in the same frame, stamp = image
+  stamp, orientation the rotation about the optical axis by the in-image angle.
+- Every node publishes ``/diagnostics``.
+"""
+from __future__ import annotations
+
+CLOCK_TOPIC = '/clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+
+PSM = 'PSM1'
+ECM = 'ECM'
+
+CAMERA_NAMESPACE = '/ECM/camera'
+IMAGE_TOPIC = f'{CAMERA_NAMESPACE}/image_raw'
+CAMERA_INFO_TOPIC = f'{CAMERA_NAMESPACE}/camera_info'
+COMPRESSED_SUFFIX = '/compressed'
+
+CAMERA_SITE = 'ECM_camera'
+OPTICAL_FRAME = 'ECM_camera_optical'
+
+DEFAULT_SCENARIO = 'suture'
+# The band colour of the default scenarios (linear RGB in [0, 1]): the one the tracker's
+# shipped HSV range is tuned for.
+DEFAULT_BAND_RGB = (0.0, 0.8, 0.1)
+
+
+def measured_js_topic(arm: str) -> str:
+    """Return an arm's joint-state topic (``/PSM1/measured_js``, ``/ECM/measured_js``)."""
+    return f'/{arm}/measured_js'
+
+
+def jaw_measured_js_topic(arm: str) -> str:
+    """Return a PSM's jaw joint-state topic (``/PSM1/jaw/measured_js``)."""
+    return f'/{arm}/jaw/measured_js'
+
+
+def truth_marker_pose_topic(arm: str) -> str:
+    """Return the truth topic of an arm's marker (``/PSM1/truth/marker_pose``)."""
+    return f'/{arm}/truth/marker_pose'
+
+
+def truth_tool_tip_pose_topic(arm: str) -> str:
+    """Return the truth topic of an arm's tool tip (``/PSM1/truth/tool_tip_pose``)."""
+    return f'/{arm}/truth/tool_tip_pose'
+
+
+def tracker_pose_topic(arm: str) -> str:
+    """Return the tracker's estimate topic of an arm (``/PSM1/tracker/marker_pose``)."""
+    return f'/{arm}/tracker/marker_pose'
+
+
+def tracker_overlay_topic(arm: str) -> str:
+    """Return the tracker's overlay image topic (``/PSM1/tracker/overlay``)."""
+    return f'/{arm}/tracker/overlay'
+
+
+def site_name(arm: str, site: str) -> str:
+    """Return a model site's name (``site_name('PSM1', 'marker')`` is ``PSM1_marker``)."""
+    return f'{arm}_{site}'
+
+
+PSM_JS_TOPIC = measured_js_topic(PSM)
+PSM_JAW_JS_TOPIC = jaw_measured_js_topic(PSM)
+ECM_JS_TOPIC = measured_js_topic(ECM)
+TRUTH_MARKER_POSE_TOPIC = truth_marker_pose_topic(PSM)
+TRUTH_TOOL_TIP_POSE_TOPIC = truth_tool_tip_pose_topic(PSM)
+TRACKER_POSE_TOPIC = tracker_pose_topic(PSM)
+TRACKER_OVERLAY_TOPIC = tracker_overlay_topic(PSM)
+
+MARKER_SITE = site_name(PSM, 'marker')
+TOOL_TIP_SITE = site_name(PSM, 'tool_tip')
+RCM_SITE = site_name(PSM, 'rcm')
+
+# What the recorder records by default: everything the scorer and retrack_bag need.
+RECORDED_TOPICS = (
+    IMAGE_TOPIC, CAMERA_INFO_TOPIC, PSM_JS_TOPIC, PSM_JAW_JS_TOPIC, ECM_JS_TOPIC,
+    TRUTH_MARKER_POSE_TOPIC, TRUTH_TOOL_TIP_POSE_TOPIC, TRACKER_POSE_TOPIC,
+    DIAGNOSTICS_TOPIC, CLOCK_TOPIC,
+)
