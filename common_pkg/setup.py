@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer='Instrument tracking maintainers',
     maintainer_email='maintainers@example.com',
-    description='What every package of the project shares: the system contract\'s names, '
+    description="What every package of the project shares: the system contract's names, "
                 'stamp conversions, the node kit (parameters, main runner) and the CLI runner.',
     license='Apache-2.0',
     entry_points={'console_scripts': []},

@@ -70,7 +70,7 @@ def tracker_overlay_topic(arm: str) -> str:
 
 
 def site_name(arm: str, site: str) -> str:
-    """Return a model site's name (``site_name('PSM1', 'marker')`` is ``PSM1_marker``)."""
+    """Return the name of an arm's model site: ``PSM1_marker`` for arm PSM1, site marker."""
     return f'{arm}_{site}'
 
 

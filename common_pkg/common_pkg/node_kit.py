@@ -21,15 +21,14 @@ import sys
 import tempfile
 from typing import Any, Callable, Iterable, Sequence
 
+from common_pkg.errors import ParameterError, ProjectError
+from common_pkg.params import check_value, ParamSpec, unknown_names_message
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-
-from common_pkg.errors import ParameterError, ProjectError
-from common_pkg.params import check_value, ParamSpec, unknown_names_message
 
 # Parameters rclpy itself owns: never reported as unknown.
 _RCLPY_OWNED_PREFIXES = ('qos_overrides.',)

@@ -10,9 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from common_pkg.errors import YamlInputError
+import yaml
 
 try:
     _LOADER: type = yaml.CSafeLoader

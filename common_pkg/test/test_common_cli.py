@@ -1,10 +1,9 @@
 """The CLI runner: one line and exit 1 for known errors, 130 on Ctrl-C, --version."""
 import argparse
 
-import pytest
-
 from common_pkg.cli import run_cli
 from common_pkg.errors import ProjectError
+import pytest
 
 
 def _parser() -> argparse.ArgumentParser:

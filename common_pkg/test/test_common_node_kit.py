@@ -1,16 +1,15 @@
 """The node kit on a real node in a private rclpy context: declaring, coercing, refusing."""
 from typing import Iterator
 
+from common_pkg.errors import ParameterError
+from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes,
+                                 unknown_parameter_overrides)
+from common_pkg.params import ParamSpec
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-from common_pkg.errors import ParameterError
-from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes,
-                                 unknown_parameter_overrides)
-from common_pkg.params import ParamSpec
 
 pytestmark = pytest.mark.ros
 

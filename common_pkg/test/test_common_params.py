@@ -1,8 +1,7 @@
 """ParamSpec: coercion, ranges, choices, lists, unknown names; all without a graph."""
-import pytest
-
 from common_pkg.errors import ParameterError
 from common_pkg.params import check_value, check_values, ParamSpec, unknown_names_message
+import pytest
 
 
 def test_float_takes_an_int_and_refuses_non_finite() -> None:

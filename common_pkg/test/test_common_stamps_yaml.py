@@ -2,11 +2,10 @@
 from pathlib import Path
 from types import SimpleNamespace
 
-import pytest
-
 from common_pkg.errors import YamlInputError
 from common_pkg.stamps import header_ns, ns_to_s, ns_to_stamp, stamp_to_ns
 from common_pkg.yaml_io import load_yaml, loads_yaml
+import pytest
 
 
 @pytest.mark.parametrize('t_ns', [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789])
