@@ -28,7 +28,7 @@ from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 BIN = Path(sys.executable).parent
 COMMANDS = {
-    'score_bag': lambda bag, out: [sys.executable, '-m', 'validation_pkg.score_cli', str(bag),
+    'score_bag': lambda bag, out: [sys.executable, '-m', 'validation_pkg.scoring.score_cli', str(bag),
                                    '--no-plots', '--out', str(out)],
     'calibrate_tracker': lambda bag, out: [str(BIN / 'calibrate_tracker'), str(bag),
                                            '--out', str(out) + '.yaml'],

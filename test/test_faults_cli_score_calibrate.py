@@ -1,5 +1,5 @@
 """
-Faults, issue 7: score_bag and calibrate_tracker on bad recordings and options, as subprocesses.
+Faults: score_bag and calibrate_tracker on bad recordings and options, as subprocesses.
 
 Every known error must be one line on stderr ('score_bag: error: ...' or
 'calibrate_tracker: error: ...'), exit code 1 and no traceback, and calibrate_tracker must not
@@ -16,19 +16,18 @@ import subprocess
 import sys
 from typing import Callable
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
 from geometry_msgs.msg import PoseStamped
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-
-from bag_pkg.reader import BagReader
-from bag_pkg.writer import BagWriter
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 TRUTH = '/PSM1/truth/marker_pose'
 ESTIMATE = '/PSM1/tracker/marker_pose'
 INFO = '/ECM/camera/camera_info'
 TOOLS = {
-    'score_bag': [sys.executable, '-m', 'validation_pkg.score_cli'],
+    'score_bag': [sys.executable, '-m', 'validation_pkg.scoring.score_cli'],
     'calibrate_tracker': [str(Path(sys.executable).parent / 'calibrate_tracker')],
 }
 
@@ -326,8 +325,8 @@ def _absurd(pose: PoseStamped) -> PoseStamped:
 
 
 @pytest.mark.parametrize('tool', sorted(TOOLS))
-def test_absurd_finite_positions_give_only_the_tools_own_lines(good: Path, tmp_path: Path,
-                                                                tool: str) -> None:
+def test_absurd_finite_positions_give_only_the_tools_own_lines(
+        good: Path, tmp_path: Path, tool: str) -> None:
     bag = copy_bag(good, tmp_path / 'absurd', ESTIMATE, _absurd)
     out = tmp_path / ('out' if tool == 'score_bag' else 'cal.yaml')
     proc = run(tool, bag, out, *(['--source', 'estimate'] if tool != 'score_bag' else []))

@@ -1,5 +1,5 @@
 """
-Faults, issue 7: paper_table1 with bad options, as a subprocess.
+Faults: paper_table1 with bad options, as a subprocess.
 
 Every bad value is one line on stderr ('paper_table1: ...'), exit code 1, no traceback, and
 nothing is written. Complements validation_pkg/test/test_validation_table1.py (an insertion out

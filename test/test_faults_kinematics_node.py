@@ -1,5 +1,5 @@
 """
-Faults, issue 7: the kinematics_node executable fed bad joint states over DDS, as a subprocess.
+Faults: the kinematics_node executable fed bad joint states over DDS, as a subprocess.
 
 Beyond validation_pkg/test/test_validation_kinematics_node.py (in-process): the real
 executable, bad ECM states of every kind, effort arrays of the wrong length, -inf, empty and
@@ -19,17 +19,16 @@ import sys
 import time
 from typing import Callable, Iterator
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
-
-from validation_pkg.truth_model import ECM_JOINTS, PSM_JOINTS, TruthModel
+from validation_pkg.truth.model import ECM_JOINTS, PSM_JOINTS, TruthModel
 
 pytestmark = pytest.mark.ros
 

@@ -1,6 +1,7 @@
 """
-Faults, issue 7: parameters out of range for kinematics_node, recorder_node and sim_node, and
-scenario files with an unknown key or a wrong type, on the real executables.
+Faults: parameters out of range, scenario files with an unknown key or a wrong type.
+
+On the real executables of kinematics_node, recorder_node and sim_node.
 
 Every numeric parameter gets a value below and one above its declared range; the node must
 stop at start-up with exit code 1 and one line on stderr naming the parameter and both bounds,
@@ -20,11 +21,11 @@ import sys
 import time
 
 import pytest
-import yaml
-
 from sim_pkg.model_files import scenario_path
 from sim_pkg.sim_config import PARAMETERS as SIM_PARAMETERS
-from validation_pkg import kinematics_node, recorder_node
+from validation_pkg.recording import recorder_node
+from validation_pkg.truth import kinematics_node
+import yaml
 
 BIN = Path(sys.executable).parent
 _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
@@ -48,28 +49,23 @@ class Numeric:
         return f'{self.node}.{self.name}'
 
 
+def _numeric(node: str, specs) -> list[Numeric]:
+    """Return the numeric parameters of a node's ParamSpec table with their ranges."""
+    return [Numeric(node, s.name, s.element_type is int, s.min_value, s.max_value)
+            for s in specs if s.element_type in (int, float) and not s.is_list]
+
+
 def _kinematics() -> list[Numeric]:
-    k = kinematics_node
-    return [Numeric('kinematics_node', 'qos_depth', True, *k.DEPTH_RANGE),
-            Numeric('kinematics_node', 'pending_limit', True, *k.PENDING_RANGE),
-            Numeric('kinematics_node', 'diagnostics_period_s', False, *k.PERIOD_RANGE_S)]
+    return _numeric('kinematics_node', kinematics_node.PARAMETERS)
 
 
 def _recorder() -> list[Numeric]:
-    r = recorder_node
-    return [Numeric('recorder_node', 'qos_depth', True, *r.DEPTH_RANGE),
-            Numeric('recorder_node', 'discovery_period_s', False, *r.DISCOVERY_RANGE_S),
-            Numeric('recorder_node', 'diagnostics_period_s', False, *r.DIAGNOSTICS_RANGE_S),
-            Numeric('recorder_node', 'chunk_interval_s', False, *r.CHUNK_INTERVAL_RANGE_S),
-            Numeric('recorder_node', 'chunk_size_mb', False, *r.CHUNK_SIZE_RANGE_MB),
-            Numeric('recorder_node', 'compression_level', True, *r.LEVEL_RANGE),
-            Numeric('recorder_node', 'max_queue_messages', True, *r.QUEUE_MESSAGES_RANGE),
-            Numeric('recorder_node', 'max_queue_mb', False, *r.QUEUE_MB_RANGE)]
+    return _numeric('recorder_node', recorder_node.PARAMETERS)
 
 
 def _sim() -> list[Numeric]:
-    return [Numeric('sim_node', p.name, isinstance(p.default, int), p.lo, p.hi)
-            for p in SIM_PARAMETERS if p.lo is not None and not isinstance(p.default, list)]
+    return [Numeric('sim_node', p.name, isinstance(p.default, int), p.min_value, p.max_value)
+            for p in SIM_PARAMETERS if p.min_value is not None and not p.is_list]
 
 
 NUMERIC = _kinematics() + _recorder() + _sim()
@@ -141,6 +137,7 @@ def test_every_numeric_parameter_out_of_range_is_one_line_with_the_range(
 
 
 def test_the_lists_cover_every_numeric_parameter_of_the_nodes() -> None:
+    assert all(p.lo is not None and p.hi is not None for p in NUMERIC), NUMERIC
     for node, config in (('kinematics_node', kinematics_node.KinematicsNodeConfig()),
                          ('recorder_node', recorder_node.RecorderNodeConfig())):
         numeric = {f.name for f in fields(config)

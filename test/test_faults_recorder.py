@@ -1,6 +1,7 @@
 """
-Faults, issue 7: recorder_node when publishing processes restart and when publishers of one
-topic disagree on its type.
+Faults: recorder_node with restarting publishing processes, and publishers of two types.
+
+Publishers of one topic that disagree on its type are the second case.
 
 validation_pkg/test/test_validation_recorder_node.py restarts a publisher inside one process;
 here the publisher is a process that exits and is started again (a new DDS participant whose
@@ -19,17 +20,16 @@ import sys
 import time
 from typing import Callable, Iterator
 
+from bag_pkg.reader import BagReader
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Int32, String
-
-from bag_pkg.reader import BagReader
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +37,7 @@ BIN = Path(sys.executable).parent
 TOPIC = '/faults/pose'
 # A publishing process: waits for the recorder, sends poses x = first..first+count-1 reliably,
 # waits until they are acknowledged, exits.
-PUBLISHER = '''
+PUBLISHER = """
 import sys, time
 import rclpy
 from rclpy.qos import QoSProfile
@@ -59,10 +59,10 @@ ok = pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
 node.destroy_node()
 rclpy.shutdown()
 sys.exit(0 if ok else 3)
-'''
+"""
 
 # A publisher of another type on the same topic, until killed.
-TEXT_PUBLISHER = '''
+TEXT_PUBLISHER = """
 import time
 import rclpy
 from rclpy.qos import QoSProfile
@@ -73,7 +73,7 @@ pub = node.create_publisher(String, '/faults/mixed', QoSProfile(depth=100))
 while True:
     pub.publish(String(data='text'))
     time.sleep(0.05)
-'''
+"""
 
 
 class Watcher:

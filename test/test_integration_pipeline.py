@@ -8,14 +8,14 @@ bag opens with the `rosbags` library, and every process exited cleanly.
 """
 import json
 import os
+from pathlib import Path
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION_S = 10.0
@@ -27,8 +27,8 @@ def pipeline_run(tmp_path_factory):
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)  # the pipeline picks a domain of its own
     result = subprocess.run(
-        [sys.executable, '-m', 'validation_pkg.pipeline_cli', '--duration', str(DURATION_S),
-         '--out', str(out), '--timeout', '400'],
+        [sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--duration',
+         str(DURATION_S), '--out', str(out), '--timeout', '400'],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=480)
     return out, result
 

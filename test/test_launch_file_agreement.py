@@ -5,20 +5,20 @@ The ROS 2 launch file and run_pipeline start the same nodes with the same parame
 the few launch classes it uses, which record what it asks for.
 """
 import importlib.util
+from pathlib import Path
 import sys
 import types
-from pathlib import Path
 
 import pytest
-
-from validation_pkg.pipeline_graph import pipeline_nodes
-from validation_pkg.supervisor import node_command
+from validation_pkg.pipeline.graph import pipeline_nodes
+from validation_pkg.pipeline.supervisor import node_command
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / 'validation_pkg' / 'launch' / 'pipeline.launch.py'
 
 
 class _Recorded:
+
     def __init__(self, *args, **kwargs):
         self.args, self.kwargs = args, kwargs
 
@@ -89,7 +89,7 @@ def test_launch_ends_when_the_simulator_ends(launch_entities):
 
 
 def test_launch_file_sets_the_dds_profile_like_run_pipeline(monkeypatch):
-    from validation_pkg.pipeline_cli import child_env
+    from validation_pkg.pipeline.pipeline_cli import child_env
     for name, mod in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)

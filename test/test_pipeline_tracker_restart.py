@@ -7,11 +7,11 @@ reports the frames the tracker missed as lost frames (a gap), not as a failure.
 """
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,12 +34,12 @@ def _processes(domain_id: int, name: str) -> list[int]:
     return pids
 
 
-def test_tracker_killed_mid_run_is_restarted_and_the_gap_is_scored_as_lost(tmp_path,
-                                                                            ros_isolation):
+def test_tracker_killed_mid_run_is_restarted_and_the_gap_is_scored_as_lost(
+        tmp_path, ros_isolation):
     domain_id = ros_isolation
     out = tmp_path / 'run'
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'validation_pkg.pipeline_cli', '--duration', '8', '--out',
+        [sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--duration', '8', '--out',
          str(out), '--domain-id', str(domain_id), '--respawn', 'tracker_node', '--quiet',
          '--timeout', '240'],
         cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE,

@@ -1,5 +1,5 @@
-import os
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
@@ -19,16 +19,16 @@ setup(
     zip_safe=True,
     maintainer='Instrument tracking maintainers',
     maintainer_email='maintainers@example.com',
-    description="Ground truth by Pinocchio, the MCAP recorder, the offline scorer and the paper's experiments.",
+    description='Ground truth by Pinocchio, the MCAP recorder, the offline scorer and the '
+                "paper's experiments.",
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'kinematics_node = validation_pkg.kinematics_node:main',
-            'recorder_node = validation_pkg.recorder_node:main',
-            'score_bag = validation_pkg.score_cli:main',
-            'calibrate_tracker = validation_pkg.calibrate_cli:main',
-            'recover_bag = validation_pkg.recover_cli:main',
-            'paper_table1 = validation_pkg.table1_cli:main'
+            'kinematics_node = validation_pkg.truth.kinematics_node:main',
+            'recorder_node = validation_pkg.recording.recorder_node:main',
+            'score_bag = validation_pkg.scoring.score_cli:main',
+            'calibrate_tracker = validation_pkg.calibration.calibrate_cli:main',
+            'paper_table1 = validation_pkg.experiments.table1_cli:main'
         ],
     },
 )

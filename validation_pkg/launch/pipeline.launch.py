@@ -1,24 +1,24 @@
 """
 Start the whole pipeline on a full ROS 2 install: ros2 launch validation_pkg pipeline.launch.py.
 
-The same nodes, executables and parameter files as launch_scripts/run_pipeline: both are built
-from validation_pkg.pipeline_graph. Arguments: scenario, duration (s of sim time; 0 = the
+The same nodes, executables, parameter files and overrides (the tracker's hue window for the
+scenario's band colour included) as launch_scripts/run_pipeline: both are built by
+validation_pkg.pipeline.graph.pipeline_nodes. Arguments: scenario, duration (s of sim time; 0 = the
 scenario's), bag (the bag directory to create), seed (-1 = the scenario's). The launch ends
 when the simulator finishes; score the recording with `ros2 run validation_pkg score_bag BAG`.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from common_pkg.contract import DEFAULT_SCENARIO
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction,
-                            RegisterEventHandler, SetEnvironmentVariable)
+from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler,
+                            SetEnvironmentVariable)
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-
-from validation_pkg.pipeline_graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, DEFAULT_SCENARIO,
-                                           pipeline_nodes)
+from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes
 
 
 def _share_file(relative):

@@ -8,13 +8,13 @@ import sys
 
 import numpy as np
 import pytest
-
 from tracker_pkg.core.image_geometry import CM_PER_PIXEL
 from tracker_pkg.core.projection import load_calibration
-from validation_pkg.calibration import (calibrate_from_bag, fit_paper_calibration,
-                                        fit_quadratic, paper_truth_rotation_deg,
-                                        read_rotation_coeffs, write_calibration_file)
-from validation_pkg.errors import CalibrationError
+from validation_pkg.calibration.fit import (fit_paper_calibration, fit_quadratic,
+                                            paper_truth_rotation_deg, read_rotation_coeffs,
+                                            write_calibration_file)
+from validation_pkg.calibration.from_bag import calibrate_from_bag
+from validation_pkg.errors import CalibrationFitError
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 
@@ -31,9 +31,9 @@ def test_fit_quadratic_recovers_known_coefficients() -> None:
 
 
 def test_fit_quadratic_refuses_too_few_or_degenerate_samples() -> None:
-    with pytest.raises(CalibrationError, match='at least'):
+    with pytest.raises(CalibrationFitError, match='at least'):
         fit_quadratic([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
-    with pytest.raises(CalibrationError, match='do not vary'):
+    with pytest.raises(CalibrationFitError, match='do not vary'):
         fit_quadratic([1.0] * 10, np.arange(10.0))
 
 
@@ -86,8 +86,9 @@ def test_written_file_is_read_by_the_tracker(tmp_path: Path) -> None:
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, '-m', 'validation_pkg.calibrate_cli', *args],
-                          env=os.environ.copy(), capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, '-m', 'validation_pkg.calibration.calibrate_cli', *args],
+        env=os.environ.copy(), capture_output=True, text=True, timeout=120)
 
 
 def test_cli_writes_file_and_prints_residuals(tmp_path: Path) -> None:

@@ -7,10 +7,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
 from validation_pkg.errors import JointStateError, KinematicsError
-from validation_pkg.truth_model import (ECM_JOINTS, PSM_JOINTS, TruthModel,
-                                        joint_positions_by_name, matrix_to_position_quat)
+from validation_pkg.truth.model import (ECM_JOINTS, joint_positions_by_name,
+                                        matrix_to_position_quat, PSM_JOINTS, TruthModel)
 
 # A small dVRK-like scene made for these tests (see the comment in the file).
 TEST_MJCF = (Path(__file__).parent / 'data' / 'kinematics_test_scene.xml').read_text()

@@ -9,19 +9,18 @@ import sys
 import time
 from typing import Callable
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
-
 from tracker_pkg.core.image_geometry import quat_wxyz_to_matrix
-from validation_pkg.kinematics_node import KinematicsNode
-from validation_pkg.truth_model import ECM_JOINTS, PSM_JOINTS, TruthModel
+from validation_pkg.truth.kinematics_node import KinematicsNode
+from validation_pkg.truth.model import ECM_JOINTS, PSM_JOINTS, TruthModel
 
 MODEL = Path(__file__).parent / 'data' / 'kinematics_test_scene.xml'
 PSM_Q = [0.3, -0.2, 0.12, 0.8, 0.4, -0.3]
@@ -163,13 +162,13 @@ def test_backward_stamps_are_published_and_counted(graph: Graph) -> None:
 
 def test_out_of_range_parameter_stops_start_up_with_one_message() -> None:
     proc = subprocess.run(
-        [sys.executable, '-m', 'validation_pkg.kinematics_node', '--ros-args',
+        [sys.executable, '-m', 'validation_pkg.truth.kinematics_node', '--ros-args',
          '-p', f'model_path:={MODEL}', '-p', 'qos_depth:=0'],
         env=os.environ.copy(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert 'qos_depth' in proc.stderr and 'Traceback' not in proc.stderr
     proc = subprocess.run(
-        [sys.executable, '-m', 'validation_pkg.kinematics_node', '--ros-args',
+        [sys.executable, '-m', 'validation_pkg.truth.kinematics_node', '--ros-args',
          '-p', 'model_path:=/nonexistent/scene.xml'],
         env=os.environ.copy(), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1

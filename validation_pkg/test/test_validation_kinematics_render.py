@@ -5,12 +5,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from sim_pkg.model_files import scene_model_path
 from sim_pkg.scenario import load_scenario
 from sim_pkg.simulator import Simulator
 from tracker_pkg.core.image_geometry import project_points
-from validation_pkg.truth_model import ECM_JOINTS, PSM_JOINTS, TruthModel
+from validation_pkg.truth.model import ECM_JOINTS, PSM_JOINTS, TruthModel
 
 
 def _dvrk(positions: dict[str, float], prefix: str, names: tuple[str, ...]) -> list[float]:

@@ -3,18 +3,17 @@ from pathlib import Path
 import threading
 import time
 
-import pytest
-from rclpy.duration import Duration
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                       ReliabilityPolicy)
-
 from bag_pkg.errors import BagWriteError
 from bag_pkg.qos import INFINITE_TIME, qos_profile
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
+import pytest
+from rclpy.duration import Duration
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 from validation_pkg.errors import RecorderError
-from validation_pkg.recorder import (
-    adapt_qos_to_offers, DEFAULT_TOPICS, qos_dict_from_profile, Recording)
+from validation_pkg.recording.recorder import (adapt_qos_to_offers, DEFAULT_TOPICS,
+                                               qos_dict_from_profile, Recording)
 
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 # A PoseStamped in CDR (header stamp 0, frame '', pose zero, w=0): 4 + 60 bytes.

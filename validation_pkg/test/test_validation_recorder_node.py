@@ -1,6 +1,7 @@
 """
-recorder_node over real DDS, as a subprocess: signals, kill and recovery, late topics,
-restarting publishers, start-up errors, a full disk.
+Test recorder_node over real DDS, as a subprocess.
+
+Signals, kill and recovery, late topics, restarting publishers, start-up errors, a full disk.
 
 The test publishes from a private rclpy context and watches the recorder's /diagnostics to know
 when everything sent has been received, instead of sleeping for a guessed time.
@@ -12,6 +13,7 @@ import subprocess
 import sys
 import time
 
+from bag_pkg.reader import BagReader
 import numpy as np
 import pytest
 import rclpy
@@ -20,8 +22,6 @@ from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
 import yaml
-
-from bag_pkg.reader import BagReader
 
 pytestmark = pytest.mark.ros
 
@@ -36,8 +36,8 @@ POSE = '/PSM1/truth/marker_pose'
 
 @pytest.fixture
 def dds_env(monkeypatch):
-    from validation_pkg.pipeline_graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE
-    from validation_pkg.supervisor import resolve_share_file
+    from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE
+    from validation_pkg.pipeline.supervisor import resolve_share_file
     monkeypatch.setenv(DDS_PROFILE_ENV, str(resolve_share_file(DDS_PROFILE_FILE)))
     return dict(os.environ)
 
@@ -125,7 +125,7 @@ def check_with_rosbags(bag: Path) -> dict:
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     expected = {t['topic_metadata']['name']: t['message_count']
                 for t in info['topics_with_message_count']}
-    seen = {topic: 0 for topic in expected}
+    seen = dict.fromkeys(expected, 0)
     with RosbagsReader(bag) as reader:
         for connection, _, raw in reader.messages():
             store.deserialize_cdr(raw, connection.msgtype)

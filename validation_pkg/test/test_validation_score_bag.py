@@ -6,10 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from tracker_pkg.core.image_geometry import unwrap_angle_deg
 from validation_pkg.errors import ScoringError
-from validation_pkg.scoring import ScoreOptions, format_table3, score_bag
+from validation_pkg.scoring import format_table3, score_bag, ScoreOptions
 from validation_pkg.scoring.bag_input import read_scoring_inputs
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
@@ -37,7 +36,7 @@ def test_write_then_read_returns_what_was_written(tmp_path: Path) -> None:
 def test_bag_without_images_counts_frames_by_camera_info(tmp_path: Path) -> None:
     # What retrack_bag writes: the camera info of every frame, the images left out.
     write_synthetic_bag(tmp_path / 'bag', SyntheticSpec(frames=40, image_payload_size=None,
-                                                         lost_frames=[5]))
+                                                        lost_frames=[5]))
     inputs = read_scoring_inputs(tmp_path / 'bag', show_progress=False)
     assert inputs.image_count == 40
     assert any('counts the /ECM/camera/camera_info messages' in w for w in inputs.warnings)

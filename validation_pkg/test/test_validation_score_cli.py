@@ -9,12 +9,11 @@ import subprocess
 import sys
 
 import pytest
-
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, '-m', 'validation_pkg.score_cli', *args],
+    return subprocess.run([sys.executable, '-m', 'validation_pkg.scoring.score_cli', *args],
                           env=os.environ.copy(), capture_output=True, text=True, timeout=120)
 
 
@@ -104,7 +103,7 @@ def test_missing_topics_and_stamps_that_never_match(tmp_path: Path, spec: Synthe
 def test_truncated_recording_is_scored_with_a_warning(tmp_path: Path) -> None:
     bag = tmp_path / 'cut'
     write_synthetic_bag(bag, SyntheticSpec(frames=600, image_payload_size=(64, 48),
-                                          chunk_size_bytes=32 * 1024))
+                                           chunk_size_bytes=32 * 1024))
     mcap = next(bag.glob('*.mcap'))
     data = mcap.read_bytes()
     mcap.write_bytes(data[:int(len(data) * 0.7)])
@@ -134,7 +133,7 @@ def test_bad_options_are_one_line_errors(good_bag: Path) -> None:
 
 def test_score_and_print_for_the_pipeline(good_bag: Path, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    from validation_pkg.score_cli import score_and_print
+    from validation_pkg.scoring.score_cli import score_and_print
     assert score_and_print(good_bag, tmp_path / 'out') == 0
     out = capsys.readouterr().out
     assert 'Table III' in out and (tmp_path / 'out' / 'report.md').is_file()

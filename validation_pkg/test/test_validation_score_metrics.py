@@ -5,12 +5,10 @@ import math
 
 import numpy as np
 import pytest
-
 from tracker_pkg.core.image_geometry import wrap_angle_deg
 from validation_pkg.scoring.association import associate, last_per_stamp
-from validation_pkg.scoring.metrics import (DerivativeOptions, ErrorStats, angle_series_for_r2,
-                                            derivatives, r2_percent, savgol_coefficients,
-                                            segments)
+from validation_pkg.scoring.metrics import (angle_series_for_r2, DerivativeOptions, derivatives,
+                                            ErrorStats, r2_percent, savgol_coefficients, segments)
 
 
 def test_r2_is_eq33() -> None:

@@ -1,17 +1,16 @@
 """Tests of the pipeline supervisor with small stand-in processes (no ROS needed)."""
+from pathlib import Path
 import signal
 import sys
 import textwrap
 import time
-from pathlib import Path
 
 import pytest
-
-from validation_pkg.pipeline_graph import NodeSpec
-from validation_pkg.supervisor import Supervisor, format_param_value
+from validation_pkg.pipeline.graph import NodeSpec
+from validation_pkg.pipeline.supervisor import format_param_value, Supervisor
 
 # A stand-in node: prints, then runs until SIGINT (exit 0) or for `run_s` seconds (exit code).
-STANDIN = textwrap.dedent('''
+STANDIN = textwrap.dedent("""
     import signal, sys, time
     run_s, code, ignore_int = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == '1'
     stopped = []
@@ -27,7 +26,7 @@ STANDIN = textwrap.dedent('''
         time.sleep(0.01)
     print('stopping', flush=True)
     sys.exit(0 if stopped else code)
-''')
+""")
 
 
 def _spec(name, drives=False, last=False):
@@ -155,7 +154,7 @@ def test_format_param_value(value, text):
 
 
 def test_tracker_hue_window_follows_the_band_colour():
-    from validation_pkg.pipeline_graph import DEFAULT_BAND_RGB, tracker_overrides_for_band
+    from validation_pkg.pipeline.graph import DEFAULT_BAND_RGB, tracker_overrides_for_band
     assert tracker_overrides_for_band(DEFAULT_BAND_RGB) == {}
     blue = tracker_overrides_for_band((0.1, 0.2, 0.9))
     assert blue['band_h_min'] < 115 < blue['band_h_max']
@@ -184,7 +183,7 @@ def test_run_pipeline_output_below_a_file_is_one_line(tmp_path):
     import subprocess
     blocker = tmp_path / 'file'
     blocker.write_text('x')
-    result = subprocess.run([sys.executable, '-m', 'validation_pkg.pipeline_cli', '--out',
+    result = subprocess.run([sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--out',
                              str(blocker / 'run'), '--duration', '1'],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 1

@@ -4,8 +4,7 @@ import subprocess
 import sys
 
 import pytest
-
-from validation_pkg.table1 import Table1Error, make_table1, table1_csv, table1_markdown
+from validation_pkg.experiments.table1 import make_table1, table1_csv, table1_markdown, Table1Error
 
 
 @pytest.fixture(scope='module')
@@ -45,12 +44,12 @@ def test_insertion_out_of_range_is_refused():
 
 
 def test_cli_writes_files_and_fails_with_one_line(tmp_path):
-    ok = subprocess.run([sys.executable, '-m', 'validation_pkg.table1_cli', '--out',
+    ok = subprocess.run([sys.executable, '-m', 'validation_pkg.experiments.table1_cli', '--out',
                          str(tmp_path), '--insertions', '0.0', '0.05'],
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert (tmp_path / 'table1.md').is_file() and (tmp_path / 'table1.csv').is_file()
-    bad = subprocess.run([sys.executable, '-m', 'validation_pkg.table1_cli', '--out',
+    bad = subprocess.run([sys.executable, '-m', 'validation_pkg.experiments.table1_cli', '--out',
                           str(tmp_path), '--insertions', '0.5'],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 1

@@ -1,7 +1,8 @@
 """Exceptions of validation_pkg: one base class, one subclass per area."""
+from common_pkg.errors import ProjectError
 
 
-class ValidationError(Exception):
+class ValidationError(ProjectError):
     """Base class of every error validation_pkg raises on purpose."""
 
 
@@ -17,8 +18,8 @@ class ScoringError(ValidationError):
     """A recording cannot be scored (missing topic, no overlapping stamps, bad bag)."""
 
 
-class CalibrationError(ValidationError):
-    """A calibration cannot be fitted or written (too few samples, degenerate data)."""
+class CalibrationFitError(ValidationError):
+    """The paper's calibration cannot be fitted or written (too few samples, degenerate data)."""
 
 
 class PipelineError(ValidationError):

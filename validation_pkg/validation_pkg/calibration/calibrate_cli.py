@@ -5,6 +5,10 @@ import argparse
 import math
 import sys
 
+from common_pkg.cli import run_cli
+import numpy as np
+from validation_pkg.calibration.fit import format_residuals, write_calibration_file
+from validation_pkg.calibration.from_bag import calibrate_from_bag, CALIBRATION_SOURCES
 from validation_pkg.errors import ValidationError
 
 
@@ -20,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='FILE',
                    help='calibration YAML to write (the tracker default is '
                         'tracker_pkg/config/paper_calibration.yaml)')
-    p.add_argument('--source', choices=('auto', 'estimate', 'truth'), default='auto',
+    p.add_argument('--source', choices=CALIBRATION_SOURCES, default='auto',
                    help="image positions to fit from: the tracker's estimates, the truth "
                         'projected through K, or auto (estimates when present)')
     p.add_argument('--match-tolerance-ms', type=float, default=0.0, metavar='MS',
@@ -28,32 +32,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run calibrate_tracker; return the exit code."""
-    args = build_parser().parse_args(argv)
-    try:
-        from validation_pkg.calibration import (calibrate_from_bag, format_residuals,
-                                                write_calibration_file)
-        if not (math.isfinite(args.match_tolerance_ms) and args.match_tolerance_ms >= 0):
-            raise ValidationError(f'--match-tolerance-ms must be a finite number >= 0, got '
-                                  f'{args.match_tolerance_ms}')
-        import numpy as np
-        # Absurd but finite values overflow into inf and NaN, which the fit refuses with its
-        # own message: numpy's warnings about it would only clutter stderr.
-        with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
-            fit = calibrate_from_bag(args.bag, args.source, args.match_tolerance_ms)
-        write_calibration_file(args.out, fit, args.bag)
-    except ValidationError as exc:
-        print(f'calibrate_tracker: error: {exc}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print('calibrate_tracker: interrupted', file=sys.stderr)
-        return 130
+def _run(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.match_tolerance_ms) and args.match_tolerance_ms >= 0):
+        raise ValidationError(f'--match-tolerance-ms must be a finite number >= 0, got '
+                              f'{args.match_tolerance_ms}')
+    # Absurd but finite values overflow into inf and NaN, which the fit refuses with its
+    # own message: numpy's warnings about it would only clutter stderr.
+    with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
+        fit = calibrate_from_bag(args.bag, args.source, args.match_tolerance_ms)
+    write_calibration_file(args.out, fit, args.bag)
     for warning in fit.warnings:
         print(f'calibrate_tracker: warning: {warning}', file=sys.stderr)
     print(format_residuals(fit))
     print(f'wrote {args.out}')
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run calibrate_tracker; return the exit code."""
+    return run_cli(build_parser(), _run, argv, distribution='validation_pkg')
 
 
 if __name__ == '__main__':

@@ -10,19 +10,25 @@ Calibration of the paper's chain by least squares on a recording.
 
 The file written is the tracker's calibration format (``tracker_pkg.core.projection``); the
 rotation fit and the residuals are extra top-level keys the tracker ignores.
+
+The fits here read no recording (`calibration.from_bag` does, through the scorer's matching
+step), so the scorer uses them for its paper chain without an import cycle.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 from pathlib import Path
 from typing import Any
 
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import load_yaml
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from tracker_pkg.core.image_geometry import CM_PER_M, CM_PER_PIXEL
-from validation_pkg.errors import CalibrationError
+from tracker_pkg.core.projection import Calibration, PaperCalibration, save_calibration
+from tracker_pkg.errors import TrackerError
+from validation_pkg.errors import CalibrationFitError
 
 MIN_SAMPLES = 6
 ROTATION_KEY = 'truth_rotation'
@@ -49,19 +55,19 @@ def fit_quadratic(x: ArrayLike, y: ArrayLike, what: str = 'quadratic') -> Quadra
     """
     Fit y = c0 + c1 x + c2 x^2 by least squares.
 
-    :raises CalibrationError: fewer than MIN_SAMPLES finite pairs, or x spans fewer than 3
+    :raises CalibrationFitError: fewer than MIN_SAMPLES finite pairs, or x spans fewer than 3
         distinct values (a quadratic is not determined).
     """
     xa = np.asarray(x, dtype=np.float64).ravel()
     ya = np.asarray(y, dtype=np.float64).ravel()
     if xa.shape != ya.shape:
-        raise CalibrationError(f'{what}: {xa.size} x values but {ya.size} y values')
+        raise CalibrationFitError(f'{what}: {xa.size} x values but {ya.size} y values')
     keep = np.isfinite(xa) & np.isfinite(ya)
     xa, ya = xa[keep], ya[keep]
     if xa.size < MIN_SAMPLES:
-        raise CalibrationError(f'{what}: {xa.size} samples, at least {MIN_SAMPLES} needed')
+        raise CalibrationFitError(f'{what}: {xa.size} samples, at least {MIN_SAMPLES} needed')
     if np.unique(np.round(xa, 9)).size < 3:
-        raise CalibrationError(f'{what}: the samples do not vary enough to fit a quadratic')
+        raise CalibrationFitError(f'{what}: the samples do not vary enough to fit a quadratic')
     # Centre and scale x for conditioning, then convert back to plain coefficients.
     mu, sigma = float(xa.mean()), float(xa.std()) or 1.0
     z = (xa - mu) / sigma
@@ -122,12 +128,12 @@ def fit_paper_calibration(uv_px: ArrayLike, truth_xyz_m: ArrayLike, truth_rotati
     :param truth_rotation: truth marker rotations (N, 3, 3) in the optical frame.
     :param image_angle_deg: the signed in-image angle (N,) whose paper form abs() is the SP
         angle the rotation quadratic maps onto.
-    :raises CalibrationError: too few or degenerate samples.
+    :raises CalibrationFitError: too few or degenerate samples.
     """
     uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
     xyz = np.asarray(truth_xyz_m, dtype=np.float64).reshape(-1, 3)
     if uv.shape[0] != xyz.shape[0]:
-        raise CalibrationError(f'{uv.shape[0]} image positions but {xyz.shape[0]} truth poses')
+        raise CalibrationFitError(f'{uv.shape[0]} image positions but {xyz.shape[0]} truth poses')
     sp = uv * cm_per_px
     gp = xyz[:, :2] * CM_PER_M
     fx = fit_quadratic(sp[:, 0], gp[:, 0], 'x (eq. 7)')
@@ -138,14 +144,12 @@ def fit_paper_calibration(uv_px: ArrayLike, truth_xyz_m: ArrayLike, truth_rotati
     z = xyz[:, 2]
     z = z[np.isfinite(z) & (z > 0)]
     if z.size == 0:
-        raise CalibrationError('no truth sample in front of the camera (z > 0)')
+        raise CalibrationFitError('no truth sample in front of the camera (z > 0)')
     return CalibrationFit(fx, fy, fr, float(np.median(z)), cm_per_px, source, int(uv.shape[0]))
 
 
 def write_calibration_file(path: str | Path, fit: CalibrationFit, bag: str = '') -> None:
     """Write the tracker's calibration YAML with the rotation fit and residuals beside it."""
-    from tracker_pkg.core.projection import Calibration, PaperCalibration, save_calibration
-    from tracker_pkg.errors import TrackerError
     calibration = Calibration(depth_m=fit.depth_m, paper=PaperCalibration(
         cm_per_px=fit.cm_per_px, x_coeffs=fit.x.coeffs, y_coeffs=fit.y.coeffs))
     extra = {
@@ -157,19 +161,18 @@ def write_calibration_file(path: str | Path, fit: CalibrationFit, bag: str = '')
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         save_calibration(path, calibration, extra)
     except TrackerError as exc:
-        raise CalibrationError(str(exc)) from None
+        raise CalibrationFitError(str(exc)) from None
     except OSError as exc:
-        raise CalibrationError(f'{path}: cannot write calibration file: '
-                               f'{exc.strerror or exc} ({exc.filename})') from None
+        raise CalibrationFitError(f'{path}: cannot write calibration file: '
+                                  f'{exc.strerror or exc} ({exc.filename})') from None
 
 
 def read_rotation_coeffs(path: str | Path) -> tuple[float, float, float] | None:
     """Return the eq. 24 coefficients stored in a calibration file, or None when absent."""
-    import yaml
     try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise CalibrationError(f'{path}: cannot read calibration file: {exc}') from None
+        data = load_yaml(path)
+    except YamlInputError as exc:
+        raise CalibrationFitError(f'cannot read calibration file: {exc}') from None
     coeffs = (data or {}).get(ROTATION_KEY, {}) if isinstance(data, dict) else {}
     values = coeffs.get('coeffs') if isinstance(coeffs, dict) else None
     if values is None:
@@ -179,59 +182,8 @@ def read_rotation_coeffs(path: str | Path) -> tuple[float, float, float] | None:
     except (TypeError, ValueError):
         out = ()
     if len(out) != 3 or not all(math.isfinite(v) for v in out):
-        raise CalibrationError(f'{path}: {ROTATION_KEY}.coeffs must be 3 finite numbers')
+        raise CalibrationFitError(f'{path}: {ROTATION_KEY}.coeffs must be 3 finite numbers')
     return out  # type: ignore[return-value]
-
-
-CALIBRATION_SOURCES = ('auto', 'estimate', 'truth')
-
-
-def calibrate_from_bag(path: str | Path, source: str = 'auto', match_tolerance_ms: float = 0.0,
-                       show_progress: bool = True) -> CalibrationFit:
-    """
-    Fit the paper's chain on a recording.
-
-    :param source: image positions to fit from: 'estimate' (the tracker's, as the paper
-        calibrates its tracker), 'truth' (the truth projected through K: the camera alone,
-        for a recording without a tracker), or 'auto' (estimate when the bag has any).
-    :raises CalibrationError: unknown source, unreadable bag, too few or degenerate samples.
-    """
-    from validation_pkg.errors import ScoringError
-    from validation_pkg.scoring.association import associate, last_per_stamp
-    from validation_pkg.scoring.bag_input import read_scoring_inputs
-    from validation_pkg.scoring.image_samples import estimate_image_samples, truth_image_samples
-
-    if source not in CALIBRATION_SOURCES:
-        raise CalibrationError(f'source must be one of {", ".join(CALIBRATION_SOURCES)}, '
-                               f'got {source!r}')
-    try:
-        inputs = read_scoring_inputs(path, show_progress=show_progress,
-                                     require_estimate=source == 'estimate')
-    except ScoringError as exc:
-        raise CalibrationError(str(exc)) from None
-    truth = inputs.truth.take(last_per_stamp(inputs.truth.t_ns))
-    k = inputs.k_matrix
-    truth_uv, truth_angle, truth_rot = truth_image_samples(k, truth.xyz_m, truth.quat_wxyz)
-    if source == 'auto':
-        source = 'estimate' if len(inputs.estimate) else 'truth'
-    if source == 'truth':
-        uv, angle, ti = truth_uv, truth_angle, np.arange(len(truth))
-    else:
-        estimate = inputs.estimate.take(last_per_stamp(inputs.estimate.t_ns))
-        ei, ti = associate(estimate.t_ns, truth.t_ns, int(round(match_tolerance_ms * 1e6)))
-        if ei.size == 0:
-            raise CalibrationError(f'{path}: no estimate stamp matches a truth stamp')
-        est_uv, est_angle = estimate_image_samples(k, estimate.xyz_m, estimate.quat_wxyz)
-        uv, angle = est_uv[ei], est_angle[ei]
-    keep = np.all(np.isfinite(uv), axis=1) & np.isfinite(angle)
-    fit = fit_paper_calibration(uv[keep], truth.xyz_m[ti][keep], truth_rot[ti][keep],
-                                angle[keep], source=source)
-    # The reader's and the input checks' warnings (a truncated or damaged file above all);
-    # the image count does not matter here.
-    warnings = tuple(w.replace('scored from what could be read',
-                               'calibrated from what could be read')
-                     for w in inputs.warnings if not w.startswith('no image topic'))
-    return replace(fit, warnings=warnings)
 
 
 def format_residuals(fit: CalibrationFit) -> str:

@@ -11,13 +11,18 @@ the tracker's own stage 1 (HSV threshold, clean-up, contours, area threshold).
 from __future__ import annotations
 
 import csv
-import io
 from dataclasses import dataclass, replace
+import io
 from pathlib import Path
 from typing import Callable, Sequence
 
+from common_pkg import contract
 import numpy as np
-
+from sim_pkg.errors import SimError
+from sim_pkg.scenario import load_scenario
+from sim_pkg.simulator import Simulator
+from tracker_pkg.core.segmentation import clean_mask, find_blobs, rgb_to_hsv, threshold_hsv
+from tracker_pkg.core.tracker import TrackerConfig
 from validation_pkg.errors import ValidationError
 
 # Table I of the paper: (zoom distance cm, area after erosion px, area after dilation px).
@@ -43,10 +48,6 @@ class Table1Row:
 def measure_areas(rgb: np.ndarray, kernel_px: int, iterations: int,
                   min_area_px: float) -> dict[str, float]:
     """Return the band's largest contour area for each filter of FILTERS."""
-    from tracker_pkg.core.segmentation import (clean_mask, find_blobs, rgb_to_hsv,
-                                               threshold_hsv)
-    from tracker_pkg.core.tracker import TrackerConfig
-
     mask = threshold_hsv(rgb_to_hsv(rgb), TrackerConfig().band_hsv)
     areas = {}
     for op in FILTERS:
@@ -56,7 +57,7 @@ def measure_areas(rgb: np.ndarray, kernel_px: int, iterations: int,
 
 
 def make_table1(insertions_m: Sequence[float] = DEFAULT_INSERTIONS_M, kernel_px: int = 3,
-                iterations: int = 1, scenario_name: str = 'suture',
+                iterations: int = 1, scenario_name: str = contract.DEFAULT_SCENARIO,
                 progress: Callable[[int, int], None] | None = None) -> list[Table1Row]:
     """
     Render the instrument at each ECM insertion and measure the band's areas.
@@ -65,11 +66,6 @@ def make_table1(insertions_m: Sequence[float] = DEFAULT_INSERTIONS_M, kernel_px:
     :param kernel_px: side of the square erosion / dilation element.
     :param iterations: erosion / dilation iterations.
     """
-    from sim_pkg.errors import SimError
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-    from tracker_pkg.core.tracker import TrackerConfig
-
     if not insertions_m:
         raise Table1Error('no insertion values given')
     for q in insertions_m:
@@ -84,7 +80,7 @@ def make_table1(insertions_m: Sequence[float] = DEFAULT_INSERTIONS_M, kernel_px:
             scenario = base.with_overrides(ecm=replace(base.ecm, insertion=float(q)))
             with Simulator(scenario) as sim:
                 rgb, _ = sim.render()
-                distance_m = float(np.linalg.norm(sim.site_in_camera('PSM1_marker')[:3, 3]))
+                distance_m = float(np.linalg.norm(sim.site_in_camera(contract.MARKER_SITE)[:3, 3]))
             areas = measure_areas(rgb, kernel_px, iterations, config.min_area_px)
             if areas['none'] <= 0.0:
                 raise Table1Error(f'the band is not in view at ECM insertion {q} m')

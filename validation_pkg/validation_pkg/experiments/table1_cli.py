@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 
+from common_pkg import contract
+from common_pkg.cli import run_cli
 from validation_pkg.errors import ValidationError
-from validation_pkg.table1 import DEFAULT_INSERTIONS_M, make_table1, table1_markdown, write_table1
+from validation_pkg.experiments.table1 import (DEFAULT_INSERTIONS_M, make_table1, table1_markdown,
+                                               write_table1)
 
 KERNEL_RANGE = (1, 31)
 ITERATIONS_RANGE = (1, 100)
@@ -30,44 +33,45 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--iterations', type=int, default=1,
                         help='erosion / dilation iterations, '
                         f'{ITERATIONS_RANGE[0]}..{ITERATIONS_RANGE[1]} (default: 1)')
-    parser.add_argument('--scenario', default='suture',
-                        help='scenario for the scene and the instrument pose (default: suture)')
+    parser.add_argument('--scenario', default=contract.DEFAULT_SCENARIO,
+                        help='scenario for the scene and the instrument pose (default: '
+                             f'{contract.DEFAULT_SCENARIO})')
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of paper_table1."""
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     # Bounded like the tracker's morph_kernel_px: a huge kernel or iteration count only makes
     # OpenCV allocate without end (100000 iterations asked it for 40 GB).
     for option, value, (lo, hi) in (('--kernel', args.kernel, KERNEL_RANGE),
                                     ('--iterations', args.iterations, ITERATIONS_RANGE)):
         if not lo <= value <= hi:
-            print(f'paper_table1: error: {option} {value} is out of range {lo}..{hi}',
-                  file=sys.stderr)
-            return 1
+            raise ValidationError(f'{option} {value} is out of range {lo}..{hi}')
     blocker = next((p for p in reversed([args.out, *args.out.parents])
                     if p.exists() and not p.is_dir()), None)
     if blocker is not None:
-        print(f'paper_table1: error: cannot write to {args.out}: {blocker} is not a directory',
-              file=sys.stderr)
-        return 1
+        raise ValidationError(f'cannot write to {args.out}: {blocker} is not a directory')
+    rendering = [False]
 
     def progress(done: int, total: int) -> None:
+        rendering[0] = True
         print(f'\rpaper_table1: rendered {done}/{total} distances', end='', file=sys.stderr,
               flush=True)
 
     try:
         rows = make_table1(args.insertions, args.kernel, args.iterations, args.scenario,
                            progress=progress)
-        print(file=sys.stderr)
-        md, csv_path = write_table1(rows, args.out)
-    except (ValidationError, OSError) as err:
-        print(f'\npaper_table1: {err}', file=sys.stderr)
-        return 1
+    finally:
+        if rendering[0]:
+            print(file=sys.stderr)  # end the progress line, also before an error
+    md, csv_path = write_table1(rows, args.out)
     print(table1_markdown(rows), end='')
     print(f'paper_table1: wrote {md} and {csv_path}', file=sys.stderr)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of paper_table1."""
+    return run_cli(build_parser(), _run, argv, distribution='validation_pkg')
 
 
 if __name__ == '__main__':

@@ -1,9 +1,10 @@
 """
 The nodes of the pipeline, as data: one table read by run_pipeline and the launch file.
 
-Both `launch_scripts/run_pipeline` (through `validation_pkg.supervisor`) and
+Both `launch_scripts/run_pipeline` (through `validation_pkg.pipeline.supervisor`) and
 `share/validation_pkg/launch/pipeline.launch.py` build their processes from `pipeline_nodes()`,
-so they start the same executables with the same parameter files.
+so they start the same executables with the same parameter files and the same overrides,
+the tracker's hue window for the scenario's band colour included.
 """
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-DEFAULT_SCENARIO = 'suture'
-# The band colour the tracker's shipped HSV range is tuned for (sim_pkg's default band).
-DEFAULT_BAND_RGB = (0.0, 0.8, 0.1)
+from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO
+from sim_pkg.errors import SimError
+from sim_pkg.scenario import load_scenario
+from validation_pkg.errors import PipelineError
+
 # Half-width of the hue window the pipeline gives the tracker for another band colour
 # (OpenCV hue units, 0..179).
 BAND_HUE_HALF_WIDTH = 12
@@ -47,19 +50,22 @@ def params_file(package: str, executable: str) -> str:
 
 def pipeline_nodes(scenario: str = DEFAULT_SCENARIO, duration_s: float = 0.0,
                    bag_dir: str | Path = 'bag', seed: int | None = None,
-                   tracker_overrides: dict[str, object] | None = None,
                    real_time_factor: float | None = None) -> list[NodeSpec]:
     """
     Return the pipeline's nodes in start order.
+
+    The scenario is read here, so that the tracker gets the hue window of its band colour
+    (`tracker_overrides_for_band`) whoever starts the pipeline.
 
     :param scenario: scenario name or path for the simulator.
     :param duration_s: sim time to run; 0 means the scenario's own duration.
     :param bag_dir: bag directory for the recorder (must not exist).
     :param seed: simulator seed override; None keeps the scenario's seed.
-    :param tracker_overrides: tracker parameters that the scenario implies (band colour).
     :param real_time_factor: cap of sim time over wall time; 0 runs as fast as it can; None
         keeps the simulator's default (1.0).
+    :raises PipelineError: the scenario cannot be read, or its band is too grey to track.
     """
+    tracker_overrides = scenario_tracker_overrides(scenario)
     # The simulator starts once every one of its reliable topics has a reader (the recorder)
     # and its image, camera info and joint states have two (their consumer and the recorder),
     # so nothing is published unheard however slow discovery is on a busy machine.
@@ -80,7 +86,7 @@ def pipeline_nodes(scenario: str = DEFAULT_SCENARIO, duration_s: float = 0.0,
                  (params_file('validation_pkg', 'kinematics_node'),), dict(sim_time)),
         NodeSpec('tracker_node', 'tracker_pkg', 'tracker_node',
                  (params_file('tracker_pkg', 'tracker_node'),),
-                 {**sim_time, **(tracker_overrides or {})}),
+                 {**sim_time, **tracker_overrides}),
         NodeSpec('sim_node', 'sim_pkg', 'sim_node',
                  (params_file('sim_pkg', 'sim_node'),), sim_overrides, drives_the_run=True),
     ]
@@ -103,3 +109,15 @@ def tracker_overrides_for_band(band_rgb: Sequence[float]) -> dict[str, object]:
     h = round(hue * 180.0) % 180
     return {'band_h_min': (h - BAND_HUE_HALF_WIDTH) % 180,
             'band_h_max': (h + BAND_HUE_HALF_WIDTH) % 180}
+
+
+def scenario_tracker_overrides(scenario: str) -> dict[str, object]:
+    """
+    Return the tracker parameters a scenario implies (its band colour's hue window).
+
+    :raises PipelineError: naming the scenario, when it cannot be read or its band is grey.
+    """
+    try:
+        return tracker_overrides_for_band(load_scenario(scenario).band_rgb)
+    except (SimError, ValueError) as err:
+        raise PipelineError(f'scenario {scenario!r}: {err}') from None

@@ -3,33 +3,36 @@ Watch a running pipeline over ROS: readiness of the graph and progress for the d
 
 A small rclpy node in its own context and thread. It subscribes to `/clock`, `/diagnostics`
 and (raw, not deserialized) to the tracker's and the truth's poses, so it costs next to nothing
-beside the pipeline.
+beside the pipeline. The simulator's diagnostics (``frames_published``, ``frames_total``,
+``state``) also tell run_pipeline how many frames the consumers must have handled at the end.
 """
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass
+import threading
 
-import rclpy
+from common_pkg import contract
+from common_pkg.stamps import ns_to_s, stamp_to_ns
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-TRACKER_POSE = '/PSM1/tracker/marker_pose'
-TRUTH_POSE = '/PSM1/truth/marker_pose'
+TRACKER_POSE = contract.TRACKER_POSE_TOPIC
+TRUTH_POSE = contract.TRUTH_MARKER_POSE_TOPIC
 
 # Before the simulator starts, its consumers must be subscribed: topic -> subscribers needed
 # (this monitor's own subscriptions not counted). The recorder subscribes to a topic only once
 # a publisher offers it (as rosbag2 does), so it is counted here only for the poses; for the
 # simulator's topics, sim_node itself waits for its subscribers (wait_for_subscribers).
 READY_SUBSCRIBERS = {
-    '/ECM/camera/image_raw': 1,       # tracker
-    '/ECM/camera/camera_info': 1,     # tracker
-    '/PSM1/measured_js': 1,           # kinematics
-    '/ECM/measured_js': 1,            # kinematics
+    contract.IMAGE_TOPIC: 1,          # tracker
+    contract.CAMERA_INFO_TOPIC: 1,    # tracker
+    contract.PSM_JS_TOPIC: 1,         # kinematics
+    contract.ECM_JS_TOPIC: 1,         # kinematics
     TRACKER_POSE: 1,                  # recorder
     TRUTH_POSE: 1,                    # recorder
 }
@@ -57,8 +60,9 @@ class PipelineMonitor:
         self._progress = Progress(diagnostics={})
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._node.create_subscription(Clock, '/clock', self._on_clock, best_effort)
-        self._node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, reliable)
+        self._node.create_subscription(Clock, contract.CLOCK_TOPIC, self._on_clock, best_effort)
+        self._node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, self._on_diag,
+                                       reliable)
         self._node.create_subscription(PoseStamped, TRACKER_POSE, self._on_estimate, reliable,
                                        raw=True)
         self._node.create_subscription(PoseStamped, TRUTH_POSE, self._on_truth, reliable,
@@ -76,7 +80,7 @@ class PipelineMonitor:
 
     def _on_clock(self, msg: Clock) -> None:
         with self._lock:
-            self._progress.sim_time_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+            self._progress.sim_time_s = ns_to_s(stamp_to_ns(msg.clock))
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         with self._lock:

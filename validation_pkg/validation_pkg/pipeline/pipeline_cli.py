@@ -7,18 +7,23 @@ their own, limited to this machine.
 from __future__ import annotations
 
 import argparse
+from datetime import datetime
 import json
 import os
+from pathlib import Path
 import re
 import sys
 import time
-from datetime import datetime
-from pathlib import Path
 
+from common_pkg.cli import run_cli
+from common_pkg.contract import DEFAULT_SCENARIO
 from validation_pkg.errors import ValidationError
-from validation_pkg.pipeline_graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, DEFAULT_SCENARIO,
-                                           pipeline_nodes, tracker_overrides_for_band)
-from validation_pkg.supervisor import resolve_share_file, RunOutcome, Supervisor
+from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes
+from validation_pkg.pipeline.monitor import PipelineMonitor, Progress
+from validation_pkg.pipeline.supervisor import resolve_share_file, RunOutcome, Supervisor
+from validation_pkg.scoring.score_cli import score_and_print
+
+SIM_NODE = 'sim_node'
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,19 +31,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='run_pipeline',
         description='Simulate the dVRK, track the instrument, record an MCAP bag, score it '
-                    'and print the paper\'s Table III beside ours.')
+                    "and print the paper's Table III beside ours.")
     parser.add_argument('--scenario', default=DEFAULT_SCENARIO,
                         help='scenario name (from share/sim_pkg/scenarios) or YAML path '
                              f'(default: {DEFAULT_SCENARIO})')
     parser.add_argument('--duration', type=float, default=0.0, metavar='S',
-                        help='sim time to run in seconds (default: the scenario\'s duration)')
+                        help="sim time to run in seconds (default: the scenario's duration)")
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
                         help='output folder, must not hold a bag yet '
                              '(default: a new folder under runs/)')
     parser.add_argument('--runs-root', type=Path, default=Path('runs'),
                         help='where the default output folders are made (default: ./runs)')
     parser.add_argument('--seed', type=int, default=None,
-                        help='simulator seed (default: the scenario\'s seed)')
+                        help="simulator seed (default: the scenario's seed)")
     parser.add_argument('--real-time-factor', type=float, default=None, metavar='F',
                         help='cap of sim time over wall time (default 1.0); 0 runs the '
                              'simulator as fast as it can')
@@ -81,16 +86,21 @@ def child_env(domain_id: int) -> dict[str, str]:
     return env
 
 
+def _node_values(diagnostics: dict[str, dict[str, str]], node: str) -> dict[str, str]:
+    """Return the values of a node's latest diagnostics status (empty until it reported)."""
+    return next((values for name, values in diagnostics.items() if name.startswith(node)), {})
+
+
 def _diag_value(diagnostics: dict[str, dict[str, str]], node: str, key: str) -> str:
     """Return a value of a node's diagnostics ('?' until it reported it)."""
     return next((values[key] for name, values in diagnostics.items()
                  if name.startswith(node) and key in values), '?')
 
 
-def _progress_line(monitor, start: float) -> str:
+def _progress_line(monitor: PipelineMonitor, start: float) -> str:
     p = monitor.progress()
     diag = p.diagnostics or {}
-    frames = _diag_value(diag, 'sim_node', 'frames_published')
+    frames = _diag_value(diag, SIM_NODE, 'frames_published')
     lost = _diag_value(diag, 'tracker_node', 'lost')
     dropped = _diag_value(diag, 'tracker_node', 'dropped')
     return (f'sim {p.sim_time_s:6.2f} s | wall {time.monotonic() - start:6.1f} s | '
@@ -98,18 +108,42 @@ def _progress_line(monitor, start: float) -> str:
             f'truth {p.truths}')
 
 
+def published_frames(sim_values: dict[str, str]) -> int | None:
+    """
+    Return the number of frames the simulator published in all, from its diagnostics.
+
+    With ``state`` done, ``frames_published`` is final. Still ``running`` in its last status
+    (its run ended between two statuses): it is asked only after the simulator exited by
+    itself with code 0, which it does once it has published ``frames_total``; that is an upper
+    bound in any case (after an outside signal the wait ends by the quiet rule of `Settle`).
+    None when the values are missing or not numbers.
+    """
+    key = 'frames_published' if sim_values.get('state') == 'done' else 'frames_total'
+    try:
+        return int(sim_values[key])
+    except (KeyError, ValueError):
+        return None
+
+
 class Settle:
     """Decide when the consumers have handled every frame the simulator published."""
 
-    def __init__(self, monitor, sim_log: Path, quiet_s: float = 2.0) -> None:
+    def __init__(self, monitor: PipelineMonitor, sim_log: Path, quiet_s: float = 2.0) -> None:
         self._monitor = monitor
         self._sim_log = sim_log
         self._quiet_s = quiet_s
         self._last: tuple[int, int] | None = None
         self._since = time.monotonic()
 
-    def published(self) -> int | None:
-        """Return the frame count the simulator reported at its end, if it did."""
+    def published(self, progress: Progress | None = None) -> int | None:
+        """Return the frame count the simulator published, if it said so."""
+        p = progress if progress is not None else self._monitor.progress()
+        sim_values = _node_values(p.diagnostics or {}, SIM_NODE)
+        if sim_values:
+            return published_frames(sim_values)
+        # Fallback only: no /diagnostics of the simulator ever reached the monitor (it is
+        # published at 1 Hz, so a run shorter than that may end before the first one); then
+        # the simulator's last log line 'published N frames ... done' says it.
         try:
             found = re.findall(r'published (\d+) frames', self._sim_log.read_text())
         except OSError:
@@ -117,8 +151,9 @@ class Settle:
         return int(found[-1]) if found else None
 
     def __call__(self) -> bool:
+        """Return True once every published frame has a truth and an estimate, or all is quiet."""
         p = self._monitor.progress()
-        published = self.published()
+        published = self.published(p)
         lost = _diag_value(p.diagnostics or {}, 'tracker_node', 'lost')
         lost_n = int(float(lost)) if lost != '?' else 0
         if published is not None and p.truths >= published and \
@@ -142,8 +177,6 @@ def report_failure(sup: Supervisor, outcome: RunOutcome) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the pipeline as the arguments say; return the exit code."""
-    from validation_pkg.pipeline_monitor import PipelineMonitor
-
     out_dir = args.out if args.out is not None else default_out_dir(args.runs_root,
                                                                     args.scenario)
     bag_dir = out_dir / 'bag'
@@ -160,16 +193,9 @@ def run(args: argparse.Namespace) -> int:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ[DDS_PROFILE_ENV] = env[DDS_PROFILE_ENV]
 
-    from sim_pkg.errors import SimError
-    from sim_pkg.scenario import load_scenario
-    try:
-        scenario = load_scenario(args.scenario)
-        tracker_overrides = tracker_overrides_for_band(scenario.band_rgb)
-    except (SimError, ValueError) as err:
-        raise ValidationError(f'scenario {args.scenario!r}: {err}') from None
+    # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
                            bag_dir=bag_dir.resolve(), seed=args.seed,
-                           tracker_overrides=tracker_overrides,
                            real_time_factor=args.real_time_factor)
     sup = Supervisor(specs, out_dir / 'logs', env, respawn=args.respawn)
     print(f'run_pipeline: scenario {args.scenario}, output {out_dir}, domain {domain_id}',
@@ -188,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = sup.run(ready=monitor.missing, progress=progress,
                           run_timeout_s=args.timeout,
-                          settled=Settle(monitor, sup.node('sim_node').log_path))
+                          settled=Settle(monitor, sup.node(SIM_NODE).log_path))
     finally:
         if tty and not args.quiet:
             print(file=sys.stderr)
@@ -215,22 +241,13 @@ def run(args: argparse.Namespace) -> int:
           file=sys.stderr)
     if args.no_score:
         return 0 if outcome.clean else 1
-    from validation_pkg.score_cli import score_and_print
     score_and_print(bag_dir, out_dir)
     return 0 if outcome.clean else 1
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of run_pipeline."""
-    args = build_parser().parse_args(argv)
-    try:
-        return run(args)
-    except ValidationError as err:
-        print(f'run_pipeline: {err}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print('run_pipeline: interrupted', file=sys.stderr)
-        return 130
+    return run_cli(build_parser(), run, argv, distribution='validation_pkg')
 
 
 if __name__ == '__main__':

@@ -6,19 +6,20 @@ check over the ROS graph are passed in as callables by the caller (see `pipeline
 """
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass, field
 import os
+from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from collections import deque
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from validation_pkg.errors import PipelineError
-from validation_pkg.pipeline_graph import NodeSpec
+from validation_pkg.pipeline.graph import NodeSpec
 
 
 def resolve_executable(package: str, executable: str) -> Path:
@@ -30,9 +31,8 @@ def resolve_executable(package: str, executable: str) -> Path:
     """
     candidates: list[Path] = []
     try:
-        from ament_index_python.packages import get_package_prefix
         candidates.append(Path(get_package_prefix(package)) / 'lib' / package / executable)
-    except (ImportError, LookupError, ValueError):
+    except (LookupError, ValueError):
         pass
     candidates.append(Path(sys.executable).parent / executable)
     which = shutil.which(executable)
@@ -48,7 +48,6 @@ def resolve_executable(package: str, executable: str) -> Path:
 
 def resolve_share_file(relative: str) -> Path:
     """Return the installed path of '<package>/<path inside share>'."""
-    from ament_index_python.packages import get_package_share_directory
     package, _, rest = relative.partition('/')
     try:
         path = Path(get_package_share_directory(package)) / rest

@@ -1,6 +1,7 @@
 """
-The recorder's logic, without ROS: a bounded queue in front of a BagWriter thread, counters,
-and rosbag2's rules for the QoS of a recording subscription.
+The recorder's logic, without ROS: a bounded queue in front of a BagWriter thread.
+
+Also the counters, and rosbag2's rules for the QoS of a recording subscription.
 
 `Recording.submit` is what a subscription callback calls: it never blocks and never raises; a
 message that does not fit into the queue (or comes after a write failure) is counted as dropped.
@@ -15,14 +16,12 @@ from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 from bag_pkg.errors import BagError
 from bag_pkg.qos import qos_profile, QosDict
 from bag_pkg.writer import BagWriter
-
+from common_pkg import contract
 from validation_pkg.errors import RecorderError
 
 # The recorded set of the contract (DESIGN.md, "Recordings"); the overlay only when asked.
-DEFAULT_TOPICS = (
-    '/ECM/camera/image_raw', '/ECM/camera/camera_info', '/PSM1/measured_js',
-    '/PSM1/jaw/measured_js', '/ECM/measured_js', '/PSM1/truth/marker_pose',
-    '/PSM1/truth/tool_tip_pose', '/PSM1/tracker/marker_pose', '/diagnostics', '/clock')
+# What is recorded by default: the contract's recorded set (the YAML config lists it too).
+DEFAULT_TOPICS = tuple(contract.RECORDED_TOPICS)
 
 
 @dataclass
@@ -235,7 +234,7 @@ class Recording:
 
     @property
     def error(self) -> Optional[str]:
-        """The write failure that stopped the recording, if any."""
+        """Return the write failure that stopped the recording, if any."""
         return self._error
 
     def stop(self, timeout_s: float = 60.0) -> RecordingSummary:

@@ -10,7 +10,7 @@ Recorder node: record topics to a rosbag2 bag directory (MCAP), as `ros2 bag rec
 - Log time = the node's ROS clock when the message is taken (sim time with use_sim_time, as
   ``ros2 bag record --use-sim-time``); publish time = the DDS source timestamp of the message
   (the publisher's system clock), as rosbag2 Jazzy records ``send_timestamp``.
-- Writing happens on a writer thread behind a bounded queue (validation_pkg.recorder): a
+- Writing happens on a writer thread behind a bounded queue (validation_pkg.recording.recorder): a
   callback never waits for the disk; what does not fit is dropped, counted and reported.
 - ``/diagnostics``: messages, bytes, drops per topic, queue and file size, write errors.
 - On SIGINT or SIGTERM: write what is queued, finish the file and metadata.yaml, print the
@@ -19,26 +19,24 @@ Recorder node: record topics to a rosbag2 bag directory (MCAP), as `ros2 bag rec
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import importlib
 import signal
 import sys
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Tuple
 
+from common_pkg import contract
+from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
+                                 warn_unknown_parameters)
+from common_pkg.params import ParamSpec
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from validation_pkg.errors import RecorderError
+from validation_pkg.recording.recorder import (adapt_qos_to_offers, DEFAULT_TOPICS,
+                                               qos_dict_from_profile, Recording, RecordingSummary)
 
-from validation_pkg.errors import RecorderError, ValidationError
-from validation_pkg.node_parameters import warn_unknown_parameters
-from validation_pkg.recorder import (
-    adapt_qos_to_offers, DEFAULT_TOPICS, qos_dict_from_profile, Recording, RecordingSummary)
-
+NODE_NAME = 'recorder_node'
 DEPTH_RANGE = (1, 100000)
 DISCOVERY_RANGE_S = (0.05, 10.0)
 DIAGNOSTICS_RANGE_S = (0.1, 60.0)
@@ -49,61 +47,62 @@ QUEUE_MESSAGES_RANGE = (1, 10_000_000)
 QUEUE_MB_RANGE = (1.0, 65536.0)
 COMPRESSIONS = ('zstd', 'none')
 
+PARAMETERS = (
+    ParamSpec('output', '', 'bag directory to create (rosbag2 layout); an existing one is '
+              'never overwritten'),
+    ParamSpec('topics', list(DEFAULT_TOPICS),
+              'topics to record (absolute names); recorded as soon as a publisher appears'),
+    ParamSpec('qos_depth', 1000, 'history depth of the recording subscriptions', *DEPTH_RANGE),
+    ParamSpec('discovery_period_s', 0.25,
+              'period of the graph poll that finds new topics and publishers (s)',
+              *DISCOVERY_RANGE_S),
+    ParamSpec('diagnostics_period_s', 1.0, 'period of the /diagnostics status (s)',
+              *DIAGNOSTICS_RANGE_S),
+    ParamSpec('chunk_interval_s', 0.5,
+              'close and write a chunk at least this often: the most a kill can lose (s)',
+              *CHUNK_INTERVAL_RANGE_S),
+    ParamSpec('chunk_size_mb', 4.0,
+              'close a chunk when its uncompressed size exceeds this (MiB)', *CHUNK_SIZE_RANGE_MB),
+    ParamSpec('compression', 'zstd', 'chunk compression', choices=COMPRESSIONS),
+    # 2, not 1: on rendered frames zstd 2 is 2.2x faster than 1 and 3x smaller (docs).
+    ParamSpec('compression_level', 2,
+              'zstd level (2: fastest on rendered frames; 1 on noisy camera images)',
+              *LEVEL_RANGE),
+    ParamSpec('max_queue_messages', 10000,
+              'messages waiting for the writer thread beyond which new ones are dropped',
+              *QUEUE_MESSAGES_RANGE),
+    ParamSpec('max_queue_mb', 512.0,
+              'bytes waiting for the writer thread beyond which new ones are dropped (MiB)',
+              *QUEUE_MB_RANGE),
+)
+_DEFAULTS = {spec.name: spec.default for spec in PARAMETERS}
+
 
 @dataclass(frozen=True)
 class RecorderNodeConfig:
-    """Parameters of the recorder node, read once at start-up."""
+    """Parameters of the recorder node, read once at start-up (defaults: `PARAMETERS`)."""
 
-    output: str = ''
+    output: str = _DEFAULTS['output']
     topics: Tuple[str, ...] = DEFAULT_TOPICS
-    qos_depth: int = 1000
-    discovery_period_s: float = 0.25
-    diagnostics_period_s: float = 1.0
-    chunk_interval_s: float = 0.5
-    chunk_size_mb: float = 4.0
-    compression: str = 'zstd'
-    # 2, not 1: on rendered frames zstd 2 is 2.2x faster than 1 and 3x smaller (docs)
-    compression_level: int = 2
-    max_queue_messages: int = 10000
-    max_queue_mb: float = 512.0
+    qos_depth: int = _DEFAULTS['qos_depth']
+    discovery_period_s: float = _DEFAULTS['discovery_period_s']
+    diagnostics_period_s: float = _DEFAULTS['diagnostics_period_s']
+    chunk_interval_s: float = _DEFAULTS['chunk_interval_s']
+    chunk_size_mb: float = _DEFAULTS['chunk_size_mb']
+    compression: str = _DEFAULTS['compression']
+    compression_level: int = _DEFAULTS['compression_level']
+    max_queue_messages: int = _DEFAULTS['max_queue_messages']
+    max_queue_mb: float = _DEFAULTS['max_queue_mb']
 
     def validate(self) -> None:
-        """Raise RecorderError naming the first bad parameter, its value and what is allowed."""
+        """Raise RecorderError on what the specs cannot say: the output and the topic names."""
         if not self.output:
             raise RecorderError("parameter output='' must name the bag directory to create")
-        for name, lo, hi in (
-                ('qos_depth', *DEPTH_RANGE), ('discovery_period_s', *DISCOVERY_RANGE_S),
-                ('diagnostics_period_s', *DIAGNOSTICS_RANGE_S),
-                ('chunk_interval_s', *CHUNK_INTERVAL_RANGE_S),
-                ('chunk_size_mb', *CHUNK_SIZE_RANGE_MB),
-                ('compression_level', *LEVEL_RANGE),
-                ('max_queue_messages', *QUEUE_MESSAGES_RANGE),
-                ('max_queue_mb', *QUEUE_MB_RANGE)):
-            value = getattr(self, name)
-            if not lo <= value <= hi:
-                raise RecorderError(f'parameter {name}={value!r} is out of range [{lo}, {hi}]')
-        if self.compression not in COMPRESSIONS:
-            raise RecorderError(f'parameter compression={self.compression!r} is not one of '
-                                f'{", ".join(COMPRESSIONS)}')
-        if not self.topics:
-            raise RecorderError('parameter topics=[] must list at least one topic')
         for topic in self.topics:
             if not topic.startswith('/') or ' ' in topic or topic.endswith('/'):
                 raise RecorderError(f'parameter topics: {topic!r} is not an absolute topic name')
         if len(set(self.topics)) != len(self.topics):
             raise RecorderError(f'parameter topics lists a topic twice: {list(self.topics)}')
-
-
-def _descriptor(description: str, kind: int, int_range: Optional[Tuple[int, int]] = None,
-                float_range: Optional[Tuple[float, float]] = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, type=kind)
-    if int_range is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int_range[0],
-                                                 to_value=int_range[1], step=1)]
-    if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float_range[0], to_value=float_range[1], step=0.0)]
-    return descriptor
 
 
 def message_class(msg_type: str) -> Any:
@@ -130,10 +129,14 @@ class _Subscribed:
 class RecorderNode(Node):
     """Record the configured topics into one bag directory."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder_node')
-        self.config = self._read_config()
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, PARAMETERS)
+        values['topics'] = tuple(values['topics'])
+        self.config = RecorderNodeConfig(**{f.name: values[f.name]
+                                            for f in fields(RecorderNodeConfig)})
         self.config.validate()
+        refuse_parameter_changes(self, values)
         warn_unknown_parameters(self)
         c = self.config
         self.recording = Recording(
@@ -144,59 +147,12 @@ class RecorderNode(Node):
         self._subscribed: Dict[str, _Subscribed] = {}
         self._type_conflicts: Dict[str, str] = {}
         self._last_written: Dict[str, int] = {}
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diagnostics = self.create_publisher(DiagnosticArray,
+                                                  contract.DIAGNOSTICS_TOPIC, 10)
         self.create_timer(c.discovery_period_s, self._poll_graph)
         self.create_timer(c.diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(f'recording {len(c.topics)} topics to {c.output}')
         self._poll_graph()
-
-    def _read_config(self) -> RecorderNodeConfig:
-        d = RecorderNodeConfig()
-        string, integer, double = (ParameterType.PARAMETER_STRING,
-                                   ParameterType.PARAMETER_INTEGER,
-                                   ParameterType.PARAMETER_DOUBLE)
-        declare = self.declare_parameter
-        declare('output', d.output, _descriptor(
-            'bag directory to create (rosbag2 layout); an existing one is never overwritten',
-            string))
-        declare('topics', list(d.topics), _descriptor(
-            'topics to record (absolute names); recorded as soon as a publisher appears',
-            ParameterType.PARAMETER_STRING_ARRAY))
-        declare('qos_depth', d.qos_depth, _descriptor(
-            'history depth of the recording subscriptions', integer, DEPTH_RANGE))
-        declare('discovery_period_s', d.discovery_period_s, _descriptor(
-            'period of the graph poll that finds new topics and publishers (s)', double,
-            float_range=DISCOVERY_RANGE_S))
-        declare('diagnostics_period_s', d.diagnostics_period_s, _descriptor(
-            'period of the /diagnostics status (s)', double, float_range=DIAGNOSTICS_RANGE_S))
-        declare('chunk_interval_s', d.chunk_interval_s, _descriptor(
-            'close and write a chunk at least this often: the most a kill can lose (s)',
-            double, float_range=CHUNK_INTERVAL_RANGE_S))
-        declare('chunk_size_mb', d.chunk_size_mb, _descriptor(
-            'close a chunk when its uncompressed size exceeds this (MiB)', double,
-            float_range=CHUNK_SIZE_RANGE_MB))
-        declare('compression', d.compression, _descriptor(
-            'chunk compression: zstd or none', string))
-        declare('compression_level', d.compression_level, _descriptor(
-            'zstd level (2: fastest on rendered frames; 1 on noisy camera images)', integer, LEVEL_RANGE))
-        declare('max_queue_messages', d.max_queue_messages, _descriptor(
-            'messages waiting for the writer thread beyond which new ones are dropped',
-            integer, QUEUE_MESSAGES_RANGE))
-        declare('max_queue_mb', d.max_queue_mb, _descriptor(
-            'bytes waiting for the writer thread beyond which new ones are dropped (MiB)',
-            double, float_range=QUEUE_MB_RANGE))
-        get = self.get_parameter
-        return RecorderNodeConfig(
-            output=str(get('output').value), topics=tuple(get('topics').value or ()),
-            qos_depth=int(get('qos_depth').value),
-            discovery_period_s=float(get('discovery_period_s').value),
-            diagnostics_period_s=float(get('diagnostics_period_s').value),
-            chunk_interval_s=float(get('chunk_interval_s').value),
-            chunk_size_mb=float(get('chunk_size_mb').value),
-            compression=str(get('compression').value),
-            compression_level=int(get('compression_level').value),
-            max_queue_messages=int(get('max_queue_messages').value),
-            max_queue_mb=float(get('max_queue_mb').value))
 
     # -- discovery ---------------------------------------------------------------------------
 
@@ -304,7 +260,7 @@ class RecorderNode(Node):
                 f'{stats.lost_in_transport}')
         else:
             level, message = DiagnosticStatus.OK, 'recording'
-        status = DiagnosticStatus(level=level, name='recorder_node: recording',
+        status = DiagnosticStatus(level=level, name=f'{NODE_NAME}: recording',
                                   message=message, hardware_id='recorder', values=values)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -320,46 +276,29 @@ class RecorderNode(Node):
 
 def _print_summary(summary: RecordingSummary, never: List[str]) -> None:
     for line in summary.lines():
-        print(f'recorder_node: {line}', file=sys.stdout if summary.finished else sys.stderr)
+        print(f'{NODE_NAME}: {line}', file=sys.stdout if summary.finished else sys.stderr)
     if never:
-        print(f'recorder_node: never published: {" ".join(never)}')
+        print(f'{NODE_NAME}: never published: {" ".join(never)}')
     sys.stdout.flush()
     if summary.error:
-        print(f'recorder_node: error: {summary.error}', file=sys.stderr)
+        print(f'{NODE_NAME}: error: {summary.error}', file=sys.stderr)
 
 
-def main(args: Optional[List[str]] = None) -> None:
+def finish(node: RecorderNode) -> int:
+    """Finish the bag with signals ignored, print the summary; 1 if unfinished or failed."""
+    # A second signal must not interrupt finishing the file.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    summary = node.finish()
+    never = [t for t in node.config.topics if t not in node._subscribed]
+    _print_summary(summary, never)
+    return 1 if not summary.finished or summary.error else 0
+
+
+def main(args: List[str] | None = None) -> int:
     """Run the recorder node until SIGINT or SIGTERM, then finish the bag."""
-    rclpy.init(args=args)
-    node = None
-    summary = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValidationError, ParameterException) as exc:
-        # Start-up failures (bad parameter, existing bag): one message, exit code 1.
-        print(f'recorder_node: {exc}', file=sys.stderr)
-        raise SystemExit(1)
-    except Exception:
-        # A signal shut the context down while the executor was between waits: rclpy then
-        # raises RCLError ('context is not valid') instead of ExternalShutdownException.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            # A second signal must not interrupt finishing the file.
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
-            summary = node.finish()
-            never = [t for t in node.config.topics if t not in node._subscribed]
-            _print_summary(summary, never)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if summary is not None and (not summary.finished or summary.error):
-        raise SystemExit(1)
+    return run_node(RecorderNode, args, name=NODE_NAME, finish=finish)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -8,22 +8,25 @@ grow with the images in the file.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import importlib
 import math
 from pathlib import Path
 import sys
 from typing import Callable
 
-import numpy as np
-from numpy.typing import NDArray
-
 from bag_pkg.errors import BagError
 from bag_pkg.reader import BagReader
+from common_pkg import contract
+from common_pkg.stamps import header_ns
+import numpy as np
+from numpy.typing import NDArray
+from rclpy.serialization import deserialize_message
 from validation_pkg.errors import ScoringError
 
-IMAGE_TOPIC = '/ECM/camera/image_raw'
-CAMERA_INFO_TOPIC = '/ECM/camera/camera_info'
-TRUTH_TOPIC = '/PSM1/truth/marker_pose'
-ESTIMATE_TOPIC = '/PSM1/tracker/marker_pose'
+IMAGE_TOPIC = contract.IMAGE_TOPIC
+CAMERA_INFO_TOPIC = contract.CAMERA_INFO_TOPIC
+TRUTH_TOPIC = contract.TRUTH_MARKER_POSE_TOPIC
+ESTIMATE_TOPIC = contract.TRACKER_POSE_TOPIC
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 
@@ -107,16 +110,9 @@ class Progress:
 
 
 def _deserializer(msg_type: str) -> Callable[[bytes], object]:
-    import importlib
-
-    from rclpy.serialization import deserialize_message
     package, _, name = msg_type.split('/')
     cls = getattr(importlib.import_module(f'{package}.msg'), name)
     return lambda data: deserialize_message(data, cls)
-
-
-def _stamp_ns(header: object) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
 def _check_topic(topics: dict, name: str, msg_type: str, role: str, path: Path) -> None:
@@ -197,7 +193,7 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                     continue
                 frame_ids[msg.topic].add(pose.header.frame_id)
                 p, o = pose.pose.position, pose.pose.orientation
-                series[msg.topic].append((_stamp_ns(pose.header), msg.log_time_ns,
+                series[msg.topic].append((header_ns(pose), msg.log_time_ns,
                                           p.x, p.y, p.z, o.w, o.x, o.y, o.z))
         except BagError as exc:
             warnings.append(f'reading stopped early: {exc}')

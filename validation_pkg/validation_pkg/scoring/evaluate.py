@@ -17,17 +17,18 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from tracker_pkg.core.image_geometry import (CM_PER_M, CM_PER_PIXEL, MM_PER_M,
-                                             angle_difference_deg, wrap_angle_deg)
-from validation_pkg.calibration import (CalibrationFit, QuadraticFit, fit_paper_calibration,
-                                        paper_truth_rotation_deg, read_rotation_coeffs)
-from validation_pkg.errors import CalibrationError, ScoringError
-from validation_pkg.scoring.association import associate, last_per_stamp
+from tracker_pkg.core.image_geometry import (angle_difference_deg, CM_PER_M, CM_PER_PIXEL,
+                                             MM_PER_M, wrap_angle_deg)
+from tracker_pkg.core.projection import load_calibration
+from tracker_pkg.errors import TrackerError
+from validation_pkg.calibration.fit import (CalibrationFit, fit_paper_calibration, fit_quadratic,
+                                            paper_truth_rotation_deg, QuadraticFit,
+                                            read_rotation_coeffs)
+from validation_pkg.errors import CalibrationFitError, ScoringError
 from validation_pkg.scoring.bag_input import ScoringInputs
-from validation_pkg.scoring.image_samples import estimate_image_samples, truth_image_samples
-from validation_pkg.scoring.metrics import (DerivativeOptions, ErrorStats, angle_series_for_r2,
-                                            derivatives, r2_percent, segments)
+from validation_pkg.scoring.matching import match_samples
+from validation_pkg.scoring.metrics import (angle_series_for_r2, DerivativeOptions, derivatives,
+                                            ErrorStats, r2_percent, segments)
 
 # The paper's Table III (R^2 in percent).
 PAPER_TABLE3 = {'x': 93.86, 'y': 80.92, 'angle': 99.32, 'overall': 91.36}
@@ -63,6 +64,12 @@ class MatchedSeries:
     truth_all_uv: NDArray[np.float64]
     truth_all_angle: NDArray[np.float64]     # wrapped (deg), NaN where undefined
     matched_in_truth_all: NDArray[np.int64]  # index of each matched frame in truth_all_*
+    # Per quantity ('x', 'y', 'angle'): (truth, estimate) derivatives at the matched frames,
+    # the series the velocity and acceleration R^2 are computed from.
+    velocity: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = field(
+        default_factory=dict)
+    acceleration: dict[str, tuple[NDArray[np.float64], NDArray[np.float64]]] = field(
+        default_factory=dict)
 
 
 @dataclass
@@ -101,15 +108,14 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
     :raises ScoringError: no estimate and truth stamps overlap, or too few valid pairs.
     """
     warnings = list(inputs.warnings)
-    truth = inputs.truth.take(last_per_stamp(inputs.truth.t_ns))
-    estimate = inputs.estimate.take(last_per_stamp(inputs.estimate.t_ns))
-    dup_t = len(inputs.truth) - len(truth)
-    dup_e = len(inputs.estimate) - len(estimate)
-    if dup_t or dup_e:
-        warnings.append(f'repeated stamps: {dup_t} truth and {dup_e} estimate samples '
-                        'replaced by a later one with the same stamp')
     tol_ns = int(round(options.match_tolerance_ms * 1e6))
-    ei, ti = associate(estimate.t_ns, truth.t_ns, tol_ns)
+    m = match_samples(inputs, tol_ns)
+    truth, estimate = m.truth, m.estimate
+    if m.duplicate_truth or m.duplicate_estimate:
+        warnings.append(f'repeated stamps: {m.duplicate_truth} truth and '
+                        f'{m.duplicate_estimate} estimate samples replaced by a later one with '
+                        'the same stamp')
+    ei, ti = m.estimate_index, m.truth_index
     if ei.size == 0:
         how = 'exactly' if tol_ns == 0 else f'within {options.match_tolerance_ms} ms'
         raise ScoringError(
@@ -117,11 +123,9 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
             f'[{_span(estimate.t_ns)}], {len(truth)} truth in [{_span(truth.t_ns)}]); '
             'try --match-tolerance-ms')
     k = inputs.k_matrix
-    truth_uv_all, truth_angle_all, truth_rot_all = truth_image_samples(k, truth.xyz_m,
-                                                                       truth.quat_wxyz)
-    est_uv_all, est_angle_all = estimate_image_samples(k, estimate.xyz_m, estimate.quat_wxyz)
-    valid = (np.all(np.isfinite(truth_uv_all[ti]), axis=1) & np.isfinite(truth_angle_all[ti])
-             & np.all(np.isfinite(est_uv_all[ei]), axis=1) & np.isfinite(est_angle_all[ei]))
+    truth_uv_all, truth_angle_all, truth_rot_all = m.truth_uv, m.truth_angle, m.truth_rot
+    est_uv_all, est_angle_all = m.est_uv, m.est_angle
+    valid = m.valid_pairs()
     if not valid.all():
         warnings.append(f'{int((~valid).sum())} matched frames skipped: a pose behind the '
                         'camera or without an in-image angle')
@@ -163,6 +167,7 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
                          ('angle', truth_angle, est_angle)):
         vt, at = derivatives(t_s, tr, d_opts)
         ve, ae = derivatives(t_s, es, d_opts)
+        series.velocity[name], series.acceleration[name] = (vt, ve), (at, ae)
         vel[name], acc[name] = r2_percent(vt, ve), r2_percent(at, ae)
     vel['overall'] = float(np.mean([vel['x'], vel['y'], vel['angle']]))
     acc['overall'] = float(np.mean([acc['x'], acc['y'], acc['angle']]))
@@ -230,8 +235,6 @@ def _span(t_ns: NDArray[np.int64]) -> str:
 def _paper_chain(series: MatchedSeries, options: ScoreOptions,
                  warnings: list[str]) -> dict[str, Any]:
     """R^2 in the paper's units: cm (eq. 20-21, 7-8) and the eq. 24 rotation."""
-    from tracker_pkg.core.projection import load_calibration
-    from tracker_pkg.errors import TrackerError
     sp_cm = series.est_uv * CM_PER_PIXEL
     truth_cm = series.truth_xyz[:, :2] * CM_PER_M
     est_paper_angle = np.abs(wrap_angle_deg(series.est_angle))
@@ -240,7 +243,7 @@ def _paper_chain(series: MatchedSeries, options: ScoreOptions,
         try:
             cal = load_calibration(options.calibration_file)
             rot = read_rotation_coeffs(options.calibration_file)
-        except (TrackerError, CalibrationError) as exc:
+        except (TrackerError, CalibrationFitError) as exc:
             raise ScoringError(str(exc)) from None
         sp_cm = series.est_uv * cal.paper.cm_per_px
         x_coeffs, y_coeffs = cal.paper.x_coeffs, cal.paper.y_coeffs
@@ -254,7 +257,7 @@ def _paper_chain(series: MatchedSeries, options: ScoreOptions,
             fit: CalibrationFit = fit_paper_calibration(
                 series.est_uv, series.truth_xyz, series.truth_rot,
                 wrap_angle_deg(series.est_angle))
-        except CalibrationError as exc:
+        except CalibrationFitError as exc:
             warnings.append(f'paper chain not evaluated: {exc}')
             return {'evaluated': False, 'reason': str(exc)}
         x_coeffs, y_coeffs, rot = fit.x.coeffs, fit.y.coeffs, fit.rotation.coeffs
@@ -300,9 +303,7 @@ def _paper_chain_uncalibrated(series: MatchedSeries) -> dict[str, Any]:
 
 def _fit_or_none(x: NDArray[np.float64], y: NDArray[np.float64]
                  ) -> tuple[float, float, float] | None:
-    from validation_pkg.calibration import fit_quadratic
     try:
         return fit_quadratic(x, y, 'rotation (eq. 24)').coeffs
-    except CalibrationError:
+    except CalibrationFitError:
         return None
-

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from tracker_pkg.core.image_geometry import (axis_image_angle_deg, project_points,
                                              quat_wxyz_to_angle_deg, quat_wxyz_to_matrix)
 

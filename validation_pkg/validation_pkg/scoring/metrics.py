@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from tracker_pkg.core.image_geometry import angle_difference_deg, unwrap_angle_deg
 
 # Two samples further apart than this many times the median spacing are on either side of a
@@ -149,11 +148,3 @@ class ErrorStats:
             return ErrorStats(math.nan, math.nan, math.nan)
         a = np.abs(e)
         return ErrorStats(float(np.sqrt(np.mean(e * e))), float(a.mean()), float(a.max()))
-
-
-def derivative_r2(t_s: ArrayLike, truth: ArrayLike, estimate: ArrayLike,
-                  options: DerivativeOptions = DerivativeOptions()) -> tuple[float, float]:
-    """Return (velocity R^2 %, acceleration R^2 %) of two series sampled at the same times."""
-    vt, at = derivatives(t_s, truth, options)
-    ve, ae = derivatives(t_s, estimate, options)
-    return r2_percent(vt, ve), r2_percent(at, ae)

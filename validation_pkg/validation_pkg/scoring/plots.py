@@ -2,7 +2,11 @@
 Plots of a scored recording (matplotlib, Agg): the paper's Figs 7-9 and an image-plane view.
 
 One figure per quantity (x, y, angle): the estimate over the truth against time, then the
-velocity, the acceleration and the error, with lost frames shaded.
+velocity, the acceleration and the error, with lost frames shaded. The derivatives drawn are
+the evaluation's own (`MatchedSeries.velocity`, `.acceleration`): the series whose R^2 the
+report gives, at the matched frames.
+
+matplotlib is imported by this module only: score_bag imports it when it writes plots.
 """
 from __future__ import annotations
 
@@ -11,13 +15,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402, I100
 import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
-
 from tracker_pkg.core.image_geometry import unwrap_angle_deg  # noqa: E402
 from validation_pkg.scoring.evaluate import MatchedSeries  # noqa: E402
-from validation_pkg.scoring.metrics import DerivativeOptions, derivatives, segments  # noqa: E402
+from validation_pkg.scoring.metrics import DerivativeOptions, segments  # noqa: E402
 
 TRUTH_COLOUR = '#1f4e79'
 ESTIMATE_COLOUR = '#e4572e'
@@ -73,8 +76,9 @@ def quantity_figure(series: MatchedSeries, quantity: str, path: str | Path,
     """
     Write the figure of one quantity ('x', 'y' or 'angle') and return its path.
 
-    The truth is drawn from every truth sample (the kinematics does not lose frames), the
-    estimate at the matched frames; derivatives of each are taken on its own samples.
+    The truth's position is drawn from every truth sample (the kinematics does not lose
+    frames), the estimate at the matched frames; the velocity and acceleration panels draw the
+    evaluation's derivatives of both at the matched frames.
     """
     t, t_all = series.t_s, series.truth_all_t_s
     if quantity in ('x', 'y'):
@@ -92,19 +96,19 @@ def quantity_figure(series: MatchedSeries, quantity: str, path: str | Path,
         first_label = 'Rotation, unwrapped (deg)'
     else:
         raise ValueError(f'unknown quantity {quantity!r}')
-    vt, at = derivatives(t_all, truth_all, options)
-    ve, ae = derivatives(t, est, options)
+    vt, ve = series.velocity[quantity]
+    at, ae = series.acceleration[quantity]
     spans = _lost_spans(series, options.gap_factor)
     fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True,
                              gridspec_kw={'height_ratios': [3, 2, 2, 1.6]})
-    panels = ((truth_all, est, first_label),
-              (vt, ve, f'velocity ({unit}/s)'),
-              (at, ae, f'acceleration ({unit}/s$^2$)'))
-    for i, (ax, (y_t, y_e, ylabel)) in enumerate(zip(axes, panels)):
+    panels = ((t_all, truth_all, est, first_label),
+              (t, vt, ve, f'velocity ({unit}/s)'),
+              (t, at, ae, f'acceleration ({unit}/s$^2$)'))
+    for i, (ax, (t_t, y_t, y_e, ylabel)) in enumerate(zip(axes, panels)):
         _shade(ax, spans, label=i == 0)
         ax.plot(*_broken(t, y_e, options.gap_factor), color=ESTIMATE_COLOUR, lw=1.0,
                 marker='o', ms=1.8, alpha=0.9, label='estimate (tracker)', zorder=2)
-        ax.plot(*_broken(t_all, y_t, options.gap_factor), color=TRUTH_COLOUR, lw=1.8,
+        ax.plot(*_broken(t_t, y_t, options.gap_factor), color=TRUTH_COLOUR, lw=1.8,
                 label='truth (kinematics)', zorder=3)
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)

@@ -1,6 +1,4 @@
-"""
-Outputs of the scorer: score.json, report.md and the Table III text the pipeline prints.
-"""
+"""Outputs of the scorer: score.json, report.md and the Table III text the pipeline prints."""
 from __future__ import annotations
 
 import json
@@ -129,7 +127,7 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
         rows.append([label, _num(v['median']), _num(v['p95']), _num(v['max'])])
     lines += _md_table(['', 'median', 'p95', 'max'], rows)
     if not comparable:
-        lines += ['', 'The stamps (sim time) and the recorded times (the recorder\'s wall '
+        lines += ['', "The stamps (sim time) and the recorded times (the recorder's wall "
                   'clock) are on different clocks, so only the second row is a latency.']
     if scores.get('warnings'):
         lines += ['', '## Warnings', ''] + [f'- {w}' for w in scores['warnings']]

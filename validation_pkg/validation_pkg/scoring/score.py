@@ -1,6 +1,4 @@
-"""
-score_bag: a recording in, score.json, report.md and plots out.
-"""
+"""score_bag: a recording in, score.json, report.md and plots out."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -9,8 +7,8 @@ import time
 from typing import Any
 
 from validation_pkg.errors import ScoringError
-from validation_pkg.scoring.bag_input import Topics, read_scoring_inputs
-from validation_pkg.scoring.evaluate import Evaluation, ScoreOptions, evaluate
+from validation_pkg.scoring.bag_input import read_scoring_inputs, Topics
+from validation_pkg.scoring.evaluate import evaluate, Evaluation, ScoreOptions
 from validation_pkg.scoring.report import format_table3, write_report_md, write_score_json
 
 

@@ -14,9 +14,14 @@ import math
 from pathlib import Path
 from typing import Sequence
 
+from bag_pkg.writer import BagWriter
+from common_pkg import contract
+from common_pkg.stamps import ns_to_stamp
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 from numpy.typing import NDArray
-
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import CameraInfo, Image
 from tracker_pkg.core.image_geometry import (angle_deg_to_quat_wxyz, axis_image_angle_deg,
                                              back_project_pixel, matrix_to_quat_wxyz,
                                              project_points)
@@ -108,24 +113,14 @@ def make_series(spec: SyntheticSpec) -> SyntheticTruth:
 def write_synthetic_bag(path: str | Path, spec: SyntheticSpec = SyntheticSpec()
                         ) -> SyntheticTruth:
     """Write a bag directory with camera info, images, truth and estimate poses."""
-    from builtin_interfaces.msg import Time
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from bag_pkg.writer import BagWriter
-
     truth = make_series(spec)
     k = truth.k_matrix
     width, height = spec.image_size
 
-    def stamp(t: int) -> Time:
-        return Time(sec=int(t // 1_000_000_000), nanosec=int(t % 1_000_000_000))
-
     def pose_msg(t: int, xyz: NDArray[np.float64], quat: Sequence[float]) -> bytes:
         msg = PoseStamped()
-        msg.header.stamp = stamp(t)
-        msg.header.frame_id = 'ECM_camera_optical'
+        msg.header.stamp = ns_to_stamp(t)
+        msg.header.frame_id = contract.OPTICAL_FRAME
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in xyz)
         o = msg.pose.orientation
         o.w, o.x, o.y, o.z = (float(v) for v in quat)
@@ -135,41 +130,41 @@ def write_synthetic_bag(path: str | Path, spec: SyntheticSpec = SyntheticSpec()
     if spec.image_payload_size is not None:
         iw, ih = spec.image_payload_size
         img = Image(width=iw, height=ih, encoding='rgb8', step=3 * iw)
-        img.header.frame_id = 'ECM_camera_optical'
+        img.header.frame_id = contract.OPTICAL_FRAME
         img.data = np.random.default_rng(spec.seed).integers(
             0, 255, 3 * iw * ih, dtype=np.uint8).tobytes()
     info = CameraInfo(width=width, height=height, distortion_model='plumb_bob')
-    info.header.frame_id = 'ECM_camera_optical'
+    info.header.frame_id = contract.OPTICAL_FRAME
     info.k = [0.0] * 9 if spec.zero_focal_camera_info else [float(v) for v in k.ravel()]
     info.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
     info.d = [0.0] * 5
     latency_ns = int(spec.latency_ms * 1e6)
     with BagWriter(path, chunk_size_bytes=spec.chunk_size_bytes) as writer:
         if spec.image_payload_size is not None:
-            writer.add_topic('/ECM/camera/image_raw', 'sensor_msgs/msg/Image')
+            writer.add_topic(contract.IMAGE_TOPIC, 'sensor_msgs/msg/Image')
         if spec.write_camera_info:
-            writer.add_topic('/ECM/camera/camera_info', 'sensor_msgs/msg/CameraInfo')
+            writer.add_topic(contract.CAMERA_INFO_TOPIC, 'sensor_msgs/msg/CameraInfo')
         if spec.write_truth:
-            writer.add_topic('/PSM1/truth/marker_pose', 'geometry_msgs/msg/PoseStamped')
+            writer.add_topic(contract.TRUTH_MARKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
         if spec.write_estimate:
-            writer.add_topic('/PSM1/tracker/marker_pose', 'geometry_msgs/msg/PoseStamped')
+            writer.add_topic(contract.TRACKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
         for i, t in enumerate(truth.t_ns.tolist()):
             if spec.image_payload_size is not None:
-                img.header.stamp = stamp(t)
+                img.header.stamp = ns_to_stamp(t)
                 image_bytes = serialize_message(img)
-                writer.write('/ECM/camera/image_raw', image_bytes, t + 1_000_000, t)
+                writer.write(contract.IMAGE_TOPIC, image_bytes, t + 1_000_000, t)
             if spec.write_camera_info:
-                info.header.stamp = stamp(t)
-                writer.write('/ECM/camera/camera_info', serialize_message(info), t + 1_000_000,
+                info.header.stamp = ns_to_stamp(t)
+                writer.write(contract.CAMERA_INFO_TOPIC, serialize_message(info), t + 1_000_000,
                              t)
             if spec.write_truth:
-                writer.write('/PSM1/truth/marker_pose',
+                writer.write(contract.TRUTH_MARKER_POSE_TOPIC,
                              pose_msg(t, truth.truth_xyz_m[i],
                                       matrix_to_quat_wxyz(truth.truth_rot[i])),
                              t + 2_000_000, t)
             if spec.write_estimate and math.isfinite(truth.est_angle_deg[i]):
                 te = t + spec.estimate_stamp_offset_ns
-                writer.write('/PSM1/tracker/marker_pose',
+                writer.write(contract.TRACKER_POSE_TOPIC,
                              pose_msg(te, truth.est_xyz_m[i],
                                       angle_deg_to_quat_wxyz(float(truth.est_angle_deg[i]))),
                              t + latency_ns, te)

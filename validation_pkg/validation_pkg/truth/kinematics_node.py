@@ -17,84 +17,79 @@ Subscribes ``/PSM1/measured_js`` and ``/ECM/measured_js`` (reliable, deep queues
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import sys
 import time
 from typing import Any
 
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+from common_pkg import contract
+from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
+                                 warn_unknown_parameters)
+from common_pkg.params import ParamSpec
+from common_pkg.stamps import header_ns
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-
 from validation_pkg.errors import JointStateError, KinematicsError, ValidationError
-from validation_pkg.node_parameters import warn_unknown_parameters
-from validation_pkg.truth_model import TruthModel, matrix_to_position_quat
+from validation_pkg.truth.model import matrix_to_position_quat, TruthModel
 
+NODE_NAME = 'kinematics_node'
 DEPTH_RANGE = (1, 100000)
 PERIOD_RANGE_S = (0.1, 60.0)
 PENDING_RANGE = (0, 100000)
 
+PARAMETERS = (
+    ParamSpec('model_path', '', 'MJCF model file; empty: sim_pkg.model_files.scene_model_path()'),
+    ParamSpec('psm_prefix', contract.PSM,
+              'arm name of the PSM: topics /<psm>/..., MJCF joints <psm>_<dVRK name>'),
+    ParamSpec('ecm_prefix', contract.ECM,
+              'arm name of the ECM: topic /<ecm>/measured_js, MJCF joints <ecm>_<dVRK name>'),
+    ParamSpec('camera_frame', contract.OPTICAL_FRAME,
+              'site of the camera optical frame; frame_id of the published poses'),
+    ParamSpec('qos_depth', 100,
+              'queue depth of the reliable joint-state subscriptions and pose publishers',
+              *DEPTH_RANGE),
+    ParamSpec('pending_limit', 1000,
+              'PSM states kept while no ECM state has arrived yet (oldest dropped beyond)',
+              *PENDING_RANGE),
+    ParamSpec('diagnostics_period_s', 1.0, 'period of the /diagnostics status (s)',
+              *PERIOD_RANGE_S),
+)
+_DEFAULTS = {spec.name: spec.default for spec in PARAMETERS}
+
 
 @dataclass(frozen=True)
 class KinematicsNodeConfig:
-    """Parameters of the kinematics node, read once at start-up."""
+    """Parameters of the kinematics node, read once at start-up (defaults: `PARAMETERS`)."""
 
-    model_path: str = ''
-    psm_prefix: str = 'PSM1'
-    ecm_prefix: str = 'ECM'
-    camera_frame: str = 'ECM_camera_optical'
-    qos_depth: int = 100
-    pending_limit: int = 1000
-    diagnostics_period_s: float = 1.0
+    model_path: str = _DEFAULTS['model_path']
+    psm_prefix: str = _DEFAULTS['psm_prefix']
+    ecm_prefix: str = _DEFAULTS['ecm_prefix']
+    camera_frame: str = _DEFAULTS['camera_frame']
+    qos_depth: int = _DEFAULTS['qos_depth']
+    pending_limit: int = _DEFAULTS['pending_limit']
+    diagnostics_period_s: float = _DEFAULTS['diagnostics_period_s']
 
     def validate(self) -> None:
-        """Raise ValueError naming the first bad parameter, its value and the allowed range."""
-        for name, lo, hi in (('qos_depth', *DEPTH_RANGE), ('pending_limit', *PENDING_RANGE),
-                             ('diagnostics_period_s', *PERIOD_RANGE_S)):
-            value = getattr(self, name)
-            if not lo <= value <= hi:
-                raise ValueError(f'parameter {name}={value!r} is out of range [{lo}, {hi}]')
+        """Raise ValidationError naming an empty name parameter (the specs check the rest)."""
         for name in ('psm_prefix', 'ecm_prefix', 'camera_frame'):
             if not getattr(self, name):
-                raise ValueError(f'parameter {name}={getattr(self, name)!r} must not be empty')
-
-
-def _int_descriptor(description: str, lo: int, hi: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, type=ParameterType.PARAMETER_INTEGER,
-                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
-
-
-def _float_descriptor(description: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, type=ParameterType.PARAMETER_DOUBLE,
-                               floating_point_range=[FloatingPointRange(
-                                   from_value=lo, to_value=hi, step=0.0)])
-
-
-def _str_descriptor(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, type=ParameterType.PARAMETER_STRING)
-
-
-def _stamp_ns(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                raise ValidationError(f'parameter {name}={getattr(self, name)!r} must not be '
+                                      'empty')
 
 
 class KinematicsNode(Node):
     """Publish the truth poses computed by TruthModel from the measured joint states."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('kinematics_node', **kwargs)
-        self.config = self._read_config()
-        try:
-            self.config.validate()
-        except ValueError as exc:
-            raise ValidationError(str(exc)) from exc
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_parameters(self, PARAMETERS)
+        self.config = KinematicsNodeConfig(**{f.name: values[f.name]
+                                              for f in fields(KinematicsNodeConfig)})
+        self.config.validate()
+        refuse_parameter_changes(self, values)
         c = self.config
         try:
             self.truth = TruthModel(c.model_path or None, c.psm_prefix, c.ecm_prefix,
@@ -109,11 +104,13 @@ class KinematicsNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         psm, ecm = self.config.psm_prefix, self.config.ecm_prefix
-        self._marker_pub = self.create_publisher(PoseStamped, f'/{psm}/truth/marker_pose', qos)
-        self._tip_pub = self.create_publisher(PoseStamped, f'/{psm}/truth/tool_tip_pose', qos)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, f'/{psm}/measured_js', self._on_psm, qos)
-        self.create_subscription(JointState, f'/{ecm}/measured_js', self._on_ecm, qos)
+        self._marker_pub = self.create_publisher(PoseStamped,
+                                                 contract.truth_marker_pose_topic(psm), qos)
+        self._tip_pub = self.create_publisher(PoseStamped,
+                                              contract.truth_tool_tip_pose_topic(psm), qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(JointState, contract.measured_js_topic(psm), self._on_psm, qos)
+        self.create_subscription(JointState, contract.measured_js_topic(ecm), self._on_ecm, qos)
         self._ecm_q = None
         self._pending: deque[JointState] = deque(maxlen=max(1, self.config.pending_limit))
         self._last_psm_ns: int | None = None
@@ -127,31 +124,6 @@ class KinematicsNode(Node):
         self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(f'ground truth from {self.truth.model_path}')
 
-    def _read_config(self) -> KinematicsNodeConfig:
-        d = KinematicsNodeConfig()
-        self.declare_parameter('model_path', d.model_path, _str_descriptor(
-            'MJCF model file; empty: sim_pkg.model_files.scene_model_path()'))
-        self.declare_parameter('psm_prefix', d.psm_prefix, _str_descriptor(
-            'arm name of the PSM: topics /<psm>/..., MJCF joints <psm>_<dVRK name>'))
-        self.declare_parameter('ecm_prefix', d.ecm_prefix, _str_descriptor(
-            'arm name of the ECM: topic /<ecm>/measured_js, MJCF joints <ecm>_<dVRK name>'))
-        self.declare_parameter('camera_frame', d.camera_frame, _str_descriptor(
-            'site of the camera optical frame; frame_id of the published poses'))
-        self.declare_parameter('qos_depth', d.qos_depth, _int_descriptor(
-            'queue depth of the reliable joint-state subscriptions and pose publishers',
-            *DEPTH_RANGE))
-        self.declare_parameter('pending_limit', d.pending_limit, _int_descriptor(
-            'PSM states kept while no ECM state has arrived yet (oldest dropped beyond)',
-            *PENDING_RANGE))
-        self.declare_parameter('diagnostics_period_s', d.diagnostics_period_s, _float_descriptor(
-            'period of the /diagnostics status (s)', *PERIOD_RANGE_S))
-        get = self.get_parameter
-        return KinematicsNodeConfig(
-            model_path=get('model_path').value, psm_prefix=get('psm_prefix').value,
-            ecm_prefix=get('ecm_prefix').value, camera_frame=get('camera_frame').value,
-            qos_depth=get('qos_depth').value, pending_limit=get('pending_limit').value,
-            diagnostics_period_s=float(get('diagnostics_period_s').value))
-
     def _reject(self, exc: JointStateError) -> None:
         self.counts['rejected'] += 1
         self._period_rejected += 1
@@ -164,7 +136,7 @@ class KinematicsNode(Node):
         except JointStateError as exc:
             self._reject(exc)
             return
-        t_ns = _stamp_ns(msg)
+        t_ns = header_ns(msg)
         if self._last_ecm_ns is not None and t_ns < self._last_ecm_ns:
             self.get_logger().warning(
                 f'ECM stamp went backwards ({t_ns} < {self._last_ecm_ns} ns); using it',
@@ -194,7 +166,7 @@ class KinematicsNode(Node):
         except JointStateError as exc:
             self._reject(exc)
             return
-        t_ns = _stamp_ns(msg)
+        t_ns = header_ns(msg)
         if self._last_psm_ns is not None and t_ns <= self._last_psm_ns:
             self.counts['stamps_backwards'] += 1
             self.get_logger().warning(
@@ -220,7 +192,7 @@ class KinematicsNode(Node):
         return out
 
     def _publish_diagnostics(self) -> None:
-        status = DiagnosticStatus(name='kinematics_node: ground truth',
+        status = DiagnosticStatus(name=f'{NODE_NAME}: ground truth',
                                   hardware_id=str(self.truth.model_path))
         if self._ecm_q is None:
             status.level, status.message = DiagnosticStatus.WARN, 'waiting for ECM joint state'
@@ -243,29 +215,10 @@ class KinematicsNode(Node):
         self._diag_pub.publish(array)
 
 
-def main(args: list[str] | None = None) -> None:
-    """Run the kinematics node."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = KinematicsNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValidationError, ParameterException) as exc:
-        # Start-up failures (bad parameter, model): one message, exit code 1.
-        print(f'kinematics_node: {exc}', file=sys.stderr)
-        raise SystemExit(1)
-    except Exception:
-        # A signal shut the context down while the executor was between waits: rclpy then
-        # raises RCLError ('context is not valid') instead of ExternalShutdownException.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    """Run the kinematics node; exit 1 on a bad parameter or model."""
+    return run_node(KinematicsNode, args, name=NODE_NAME)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -12,15 +12,20 @@ No rclpy here: the kinematics node converts messages and calls this module.
 """
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass
+import math
 from pathlib import Path
+import tempfile
 from typing import Mapping, Sequence
 
+from common_pkg import contract
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
+import pinocchio as pin
+from sim_pkg.errors import SimError
+from sim_pkg.model_files import scene_model_path
+from tracker_pkg.core.image_geometry import matrix_to_quat_wxyz
 from validation_pkg.errors import JointStateError, KinematicsError
 
 PSM_JOINTS: tuple[str, ...] = ('yaw', 'pitch', 'insertion', 'roll', 'wrist_pitch', 'wrist_yaw')
@@ -29,9 +34,9 @@ ECM_JOINTS: tuple[str, ...] = ('yaw', 'pitch', 'insertion', 'roll')
 # releases put the jaw in measured_js); they are accepted and ignored.
 PSM_IGNORED_JOINTS: tuple[str, ...] = ('jaw',)
 
-CAMERA_FRAME = 'ECM_camera_optical'
-MARKER_FRAME = 'PSM1_marker'
-TOOLTIP_FRAME = 'PSM1_tool_tip'
+CAMERA_FRAME = contract.OPTICAL_FRAME
+MARKER_FRAME = contract.MARKER_SITE
+TOOLTIP_FRAME = contract.TOOL_TIP_SITE
 
 
 @dataclass(frozen=True)
@@ -113,6 +118,8 @@ def kinematic_skeleton_mjcf(mj: 'object') -> tuple[str, dict[str, float]]:
     :param mj: a ``mujoco.MjModel``.
     :returns: (MJCF text, {joint name: qpos0}).
     """
+    # MuJoCo only for this fallback: importing it costs 0.3 s of the node's start-up, and
+    # the project's scene is read by Pinocchio's own parser.
     import mujoco
 
     hinge, slide = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -189,15 +196,13 @@ class TruthModel:
     :raises KinematicsError: the file is missing or unreadable, a joint or a frame is missing.
     """
 
-    def __init__(self, model_path: str | Path | None = None, psm_prefix: str = 'PSM1',
-                 ecm_prefix: str = 'ECM', camera_frame: str = CAMERA_FRAME,
+    def __init__(self, model_path: str | Path | None = None, psm_prefix: str = contract.PSM,
+                 ecm_prefix: str = contract.ECM, camera_frame: str = CAMERA_FRAME,
                  marker_frame: str = MARKER_FRAME, tooltip_frame: str = TOOLTIP_FRAME) -> None:
-        import pinocchio as pin
         if model_path is None or str(model_path) == '':
             try:
-                from sim_pkg.model_files import scene_model_path
                 model_path = scene_model_path()
-            except Exception as exc:  # ImportError, or sim_pkg's ModelError
+            except SimError as exc:  # sim_pkg's ModelError: no installed scene
                 raise KinematicsError(f'no model path given and the scene of sim_pkg is '
                                       f'unavailable: {exc}') from exc
         path = Path(model_path)
@@ -248,7 +253,6 @@ class TruthModel:
         joint-less first body: Pinocchio 4.1 keeps only the first tree) is compiled by MuJoCo
         first and Pinocchio builds the plain skeleton of the compiled placements.
         """
-        import pinocchio as pin
         required = (CAMERA_FRAME, MARKER_FRAME, TOOLTIP_FRAME)
         try:
             model = pin.buildModelFromMJCF(str(path))
@@ -261,10 +265,7 @@ class TruthModel:
     @staticmethod
     def _load_skeleton(path: Path) -> tuple['object', NDArray[np.float64]]:
         """Compile the file with MuJoCo, then build Pinocchio's model from its skeleton."""
-        import tempfile
-
-        import mujoco
-        import pinocchio as pin
+        import mujoco  # only for this fallback (see kinematic_skeleton_mjcf)
         try:
             mj = mujoco.MjModel.from_xml_path(str(path))
         except Exception as exc:  # MuJoCo raises ValueError with the parser's message
@@ -347,6 +348,5 @@ class TruthModel:
 def matrix_to_position_quat(t: ArrayLike) -> tuple[NDArray[np.float64],
                                                    tuple[float, float, float, float]]:
     """Split a 4x4 pose into its position (m) and unit quaternion (w, x, y, z)."""
-    from tracker_pkg.core.image_geometry import matrix_to_quat_wxyz
     m = np.asarray(t, dtype=np.float64)
     return m[:3, 3].copy(), matrix_to_quat_wxyz(m[:3, :3])

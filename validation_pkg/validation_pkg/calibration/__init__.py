@@ -1,0 +1,1 @@
+"""Calibration of the paper's chain: the least-squares fits and calibrate_tracker."""

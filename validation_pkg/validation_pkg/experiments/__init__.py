@@ -1,0 +1,1 @@
+"""The paper's experiments: Table I and paper_table1."""

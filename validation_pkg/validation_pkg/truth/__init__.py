@@ -1,0 +1,1 @@
+"""Ground truth: the Pinocchio model of the arms and the kinematics node."""
