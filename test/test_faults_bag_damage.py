@@ -28,8 +28,8 @@ from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 BIN = Path(sys.executable).parent
 COMMANDS = {
-    'score_bag': lambda bag, out: [sys.executable, '-m', 'validation_pkg.scoring.score_cli', str(bag),
-                                   '--no-plots', '--out', str(out)],
+    'score_bag': lambda bag, out: [sys.executable, '-m', 'validation_pkg.scoring.score_cli',
+                                   str(bag), '--no-plots', '--out', str(out)],
     'calibrate_tracker': lambda bag, out: [str(BIN / 'calibrate_tracker'), str(bag),
                                            '--out', str(out) + '.yaml'],
     'retrack_bag': lambda bag, out: [str(BIN / 'retrack_bag'), str(bag), str(out),
