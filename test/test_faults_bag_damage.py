@@ -16,12 +16,11 @@ import struct
 import subprocess
 import sys
 
-import numpy as np
-import pytest
-
 from bag_pkg.errors import BagError
 from bag_pkg.reader import BagReader
 from bag_pkg.recovery import recover_bag
+import numpy as np
+import pytest
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import read_scoring_inputs
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
