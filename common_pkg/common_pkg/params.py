@@ -69,12 +69,18 @@ class ParamSpec:
             count = f'{self.length} ' if self.length is not None else ''
             words = f'a list of {count}{_PLURAL_WORDS[kind]}'
         if self.min_value is not None and self.max_value is not None:
-            return f'{words} in [{self.min_value:g}, {self.max_value:g}]'
+            return f'{words} in [{_number(self.min_value)}, {_number(self.max_value)}]'
         if self.min_value is not None:
-            return f'{words} >= {self.min_value:g}'
+            return f'{words} >= {_number(self.min_value)}'
         if self.max_value is not None:
-            return f'{words} <= {self.max_value:g}'
+            return f'{words} <= {_number(self.max_value)}'
         return words
+
+
+def _number(value: float) -> str:
+    # Short where that is exact (0.05, 1e+07), else every digit (2147483647, not 2.14748e+09).
+    text = f'{value:g}'
+    return text if float(text) == value else repr(value)
 
 
 def _bad(spec: ParamSpec, value: Any, why: str = '') -> ParameterError:
