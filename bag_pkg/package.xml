@@ -7,15 +7,19 @@
   <maintainer email="maintainers@example.com">Instrument tracking maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>common_pkg</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
+  <!-- lz4 is optional: only bags whose chunks another writer compressed with lz4 need it. -->
+  <exec_depend>python3-lz4</exec_depend>
   <!-- mcap (the Python MCAP library) has no rosdep key: it comes from PyPI, pinned in the
        workspace's requirements.txt. -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-numpy</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -1,7 +1,8 @@
 """Exceptions of bag_pkg: one base class, one subclass per problem area."""
+from common_pkg.errors import ProjectError
 
 
-class BagError(Exception):
+class BagError(ProjectError):
     """Base class of every error raised by bag_pkg."""
 
 

@@ -11,16 +11,14 @@ from dataclasses import dataclass, field
 from io import BytesIO
 import os
 import struct
-import zlib
 from typing import BinaryIO, Dict, Iterator, List, Optional, Set, Tuple
-
-from mcap.data_stream import ReadDataStream, RecordBuilder
-from mcap.records import (
-    Channel, ChunkIndex, DataEnd, Footer, Header, McapRecord, MessageIndex, Metadata,
-    MetadataIndex, Schema, Statistics, SummaryOffset)
-import zstandard
+import zlib
 
 from bag_pkg.errors import BagFormatError
+from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, McapRecord, MessageIndex,
+                          Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+import zstandard
 
 MAGIC = b'\x89MCAP0\r\n'
 # Largest uncompressed chunk a reader accepts (a damaged index can claim any size).
@@ -100,7 +98,7 @@ def decompress(compression: str, data: bytes, uncompressed_size: int) -> bytes:
                 data, max_output_size=uncompressed_size)
         elif compression == 'lz4':
             try:
-                import lz4.frame   # optional; rosbag2 may write lz4 chunks
+                import lz4.frame  # optional; rosbag2 may write lz4 chunks
             except ImportError:
                 raise BagFormatError('chunk is lz4-compressed but lz4 is not installed') from None
             raw = lz4.frame.decompress(data)

@@ -10,10 +10,11 @@ import os
 from pathlib import Path
 from typing import Any, Dict, List, Optional
 
-import yaml
-
 from bag_pkg.errors import BagFormatError, BagWriteError
 from bag_pkg.qos import load_profiles, QosDict
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import loads_yaml
+import yaml
 
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
@@ -97,9 +98,9 @@ def read_metadata_file(path: Path) -> Dict[str, Any]:
     except UnicodeDecodeError:
         raise BagFormatError(f'{path} is not a text file') from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise BagFormatError(f'{path} is not valid YAML: {str(err).splitlines()[0]}') from None
+        data = loads_yaml(text, str(path))
+    except YamlInputError as err:   # not YAML, or nested too deeply: a damaged bag
+        raise BagFormatError(str(err)) from None
     info = data.get('rosbag2_bagfile_information') if isinstance(data, dict) else None
     if not isinstance(info, dict):
         raise BagFormatError(f'{path} has no rosbag2_bagfile_information (not a rosbag2 bag)')

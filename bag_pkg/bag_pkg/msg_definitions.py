@@ -16,7 +16,6 @@ import re
 from typing import Set
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
-
 from bag_pkg.errors import MessageDefinitionError
 
 # A type name 'pkg/Name' or 'pkg/msg/Name' (rosbag2's PACKAGE_TYPENAME_REGEX).

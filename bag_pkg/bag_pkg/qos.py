@@ -11,9 +11,10 @@ metadata.yaml (version 9) holds the list itself.
 """
 from typing import Any, Dict, List, Optional, Sequence
 
-import yaml
-
 from bag_pkg.errors import BagWriteError
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import loads_yaml
+import yaml
 
 QosDict = Dict[str, Any]
 
@@ -97,7 +98,7 @@ def load_profiles(text: Any) -> List[QosDict]:
         return []
     if isinstance(text, str):
         try:
-            text = yaml.safe_load(text)
-        except yaml.YAMLError:
+            text = loads_yaml(text, 'offered_qos_profiles')
+        except YamlInputError:
             return []
     return [p for p in text if isinstance(p, dict)] if isinstance(text, list) else []

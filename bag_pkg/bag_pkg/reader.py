@@ -13,12 +13,12 @@ from pathlib import Path
 import struct
 from typing import Any, BinaryIO, Dict, Iterable, Iterator, List, NamedTuple, Optional, Set
 
-import yaml
-
 from bag_pkg import mcap_io
 from bag_pkg.errors import BagFormatError, BagNotFoundError
 from bag_pkg.metadata import METADATA_FILE, read_metadata_file
 from bag_pkg.qos import load_profiles, QosDict
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import loads_yaml
 
 
 class BagMessage(NamedTuple):
@@ -173,8 +173,9 @@ class BagReader:
         for offset, length in self._metadata_offsets:
             try:
                 record = mcap_io.read_metadata_record(self._stream, offset, length)
-                info = yaml.safe_load(record.metadata.get('serialized_metadata', ''))
-            except (BagFormatError, yaml.YAMLError):
+                info = loads_yaml(record.metadata.get('serialized_metadata', ''),
+                                  'the rosbag2 metadata record')
+            except (BagFormatError, YamlInputError):
                 continue
             if isinstance(info, dict):
                 return info
@@ -199,7 +200,7 @@ class BagReader:
 
     @property
     def message_count(self) -> int:
-        """Number of messages in the bag (as indexed)."""
+        """Return the number of messages in the bag (as indexed)."""
         return sum(self._counts.values())
 
     def message_definition(self, msg_type: str) -> str:
@@ -210,7 +211,7 @@ class BagReader:
         return ''
 
     def chunk_count(self, topics: Optional[Iterable[str]] = None) -> int:
-        """Number of chunks that `messages(topics)` would decompress."""
+        """Return the number of chunks that `messages(topics)` would decompress."""
         return len(self._select_chunks(self._wanted(topics), None, None))
 
     def messages(self, topics: Optional[Iterable[str]] = None, start_ns: Optional[int] = None,

@@ -15,14 +15,13 @@ from pathlib import Path
 from typing import Dict, List, Optional
 import zlib
 
-from mcap.records import DataEnd, MessageIndex, Metadata, MetadataIndex, Statistics
-
 from bag_pkg import mcap_io
 from bag_pkg.errors import BagFormatError, BagNotFoundError, BagWriteError
-from bag_pkg.metadata import (
-    build_metadata, dump_metadata, METADATA_FILE, read_metadata_file, TopicRecord,
-    write_metadata_file)
+from bag_pkg.metadata import (build_metadata, dump_metadata, METADATA_FILE, read_metadata_file,
+                              TopicRecord, write_metadata_file)
 from bag_pkg.qos import load_profiles
+from bag_pkg.reader import BagReader
+from mcap.records import DataEnd, MessageIndex, Metadata, MetadataIndex, Statistics
 
 
 @dataclass
@@ -98,8 +97,7 @@ def _topic_records(channels, schemas, counts: Dict[int, int]) -> List[TopicRecor
 
 
 def _finish_metadata_only(report: RecoveryReport) -> RecoveryReport:
-    """The .mcap is finished: write metadata.yaml from its summary when it is missing."""
-    from bag_pkg.reader import BagReader   # here: reader imports nothing of recovery
+    """Write metadata.yaml from the summary of a finished .mcap when it is missing."""
     report.already_finished = True
     with BagReader(report.file_path) as reader:
         report.topics = {name: t.message_count for name, t in reader.topics.items()}

@@ -21,15 +21,15 @@ import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import zlib
 
-from mcap.records import Channel, DataEnd, Header, Metadata, MetadataIndex, MessageIndex, Schema
-from mcap.records import Statistics
-import zstandard
-
 from bag_pkg import mcap_io
 from bag_pkg.errors import BagExistsError, BagWriteError, MessageDefinitionError
 from bag_pkg.metadata import build_metadata, dump_metadata, TopicRecord, write_metadata_file
-from bag_pkg.msg_definitions import message_definition, type_hash as lookup_type_hash
+from bag_pkg.msg_definitions import message_definition
+from bag_pkg.msg_definitions import type_hash as lookup_type_hash
 from bag_pkg.qos import dump_profiles, normalize_profiles, QosDict
+from mcap.records import (Channel, DataEnd, Header, MessageIndex, Metadata, MetadataIndex, Schema,
+                          Statistics)
+import zstandard
 
 LIBRARY = 'bag_pkg 0.1.0 (rosbag2-compatible MCAP writer, python)'
 BULK_TYPES = frozenset({'sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage',
@@ -60,7 +60,7 @@ class TopicStats:
     """What was written (committed to the file) for one topic."""
 
     messages: int = 0
-    bytes: int = 0
+    bytes: int = 0  # noqa: A003 - a field of a stats record, never used as the builtin
 
 
 @dataclass
@@ -293,7 +293,7 @@ class BagWriter:
 
     @property
     def error(self) -> Optional[BagWriteError]:
-        """The write failure that stopped this writer, if any."""
+        """Return the write failure that stopped this writer, if any."""
         return self._failure
 
     @property

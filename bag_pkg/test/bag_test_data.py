@@ -2,11 +2,10 @@
 from pathlib import Path
 from typing import Dict, List, Tuple
 
-import numpy as np
-from rosbags.typesys import get_typestore, Stores
-
 from bag_pkg.qos import qos_profile
 from bag_pkg.writer import BagWriter
+import numpy as np
+from rosbags.typesys import get_typestore, Stores
 
 IMAGE = '/ECM/camera/image_raw'
 INFO = '/ECM/camera/camera_info'

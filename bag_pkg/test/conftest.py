@@ -1,5 +1,5 @@
 """Make the shared helpers of bag_pkg's tests (bag_test_data.py) importable."""
-import sys
 from pathlib import Path
+import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

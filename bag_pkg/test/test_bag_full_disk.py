@@ -8,14 +8,13 @@ import os
 from pathlib import Path
 import subprocess
 
-import pytest
-from rosbags.rosbag2 import Reader as RosbagsReader
-
 from bag_pkg.errors import BagWriteError
 from bag_pkg.reader import BagReader
 from bag_pkg.recovery import recover_bag
 from bag_pkg.writer import BagWriter
 from bag_test_data import IMAGE, image_bytes, POSE, pose_bytes, TYPES
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
 
 
 @pytest.fixture

@@ -1,12 +1,11 @@
 """Message definitions and type hashes from the installed files; QoS profile encoding."""
-import pytest
-from rosbags.rosbag2.metadata import parse_qos
-from rosbags.typesys import get_typestore, get_types_from_msg, Stores
-import yaml
-
 from bag_pkg.errors import BagWriteError, MessageDefinitionError
 from bag_pkg.msg_definitions import message_definition, msg_dependencies, type_hash
 from bag_pkg.qos import dump_profiles, INFINITE_TIME, load_profiles, qos_profile, time_dict
+import pytest
+from rosbags.rosbag2.metadata import parse_qos
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
 
 CONTRACT_TYPES = ['sensor_msgs/msg/Image', 'sensor_msgs/msg/CameraInfo',
                   'sensor_msgs/msg/JointState', 'geometry_msgs/msg/PoseStamped',

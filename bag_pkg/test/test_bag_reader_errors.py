@@ -2,14 +2,14 @@
 from pathlib import Path
 import shutil
 
-import pytest
-from rosbags.rosbag2 import Reader as RosbagsReader
-
 from bag_pkg import mcap_io
 from bag_pkg.errors import BagFormatError, BagNotFoundError
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
 from bag_test_data import POSE, TYPES, write_recording
+from common_pkg.errors import ProjectError
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
 
 
 def test_missing_path(tmp_path: Path):
@@ -55,6 +55,14 @@ def test_metadata_yaml_that_is_not_rosbag2(tmp_path: Path):
     (tmp_path / 'bag' / 'metadata.yaml').write_text(': : :\n  - [\n')
     with pytest.raises(BagFormatError, match='not valid YAML'):
         BagReader(tmp_path / 'bag')
+
+
+def test_metadata_yaml_nested_too_deeply_is_a_bag_error_in_one_line(tmp_path: Path):
+    write_recording(tmp_path / 'bag', frames=2)
+    (tmp_path / 'bag' / 'metadata.yaml').write_text('a: ' + '[' * 500 + ']' * 500 + '\n')
+    with pytest.raises(BagFormatError, match='nested too deeply') as info:
+        BagReader(tmp_path / 'bag')
+    assert '\n' not in str(info.value) and isinstance(info.value, ProjectError)
 
 
 def test_metadata_naming_a_missing_file(tmp_path: Path):

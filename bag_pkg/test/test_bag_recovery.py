@@ -2,15 +2,16 @@
 from pathlib import Path
 import shutil
 
+from bag_pkg import mcap_io
+from bag_pkg.errors import BagFormatError, BagNotFoundError
+from bag_pkg.msg_definitions import message_definition
+from bag_pkg.reader import BagReader
+from bag_pkg.recovery import recover_bag
+from bag_test_data import pose_bytes, write_recording
+from mcap.writer import Writer
 import pytest
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
-
-from bag_pkg import mcap_io
-from bag_pkg.errors import BagFormatError, BagNotFoundError
-from bag_pkg.reader import BagReader
-from bag_pkg.recovery import recover_bag
-from bag_test_data import write_recording
 
 
 def _chunks_and_messages(path: Path):
@@ -120,9 +121,6 @@ def test_recover_errors(tmp_path: Path):
 def test_file_of_another_writer_with_channels_inside_chunks(tmp_path: Path):
     # The mcap library (like rosbag2's C++ writer) puts schemas and channels inside chunks:
     # without a summary they are only found by looking into the chunks.
-    from mcap.writer import Writer
-    from bag_pkg.msg_definitions import message_definition
-    from bag_test_data import pose_bytes
     bag = tmp_path / 'other'
     bag.mkdir()
     path = bag / 'other_0.mcap'

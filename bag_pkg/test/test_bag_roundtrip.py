@@ -1,18 +1,18 @@
 """Write-then-read round trips of BagWriter and BagReader, checked by independent readers."""
 from pathlib import Path
 
-from mcap.reader import make_reader
-import pytest
-from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.typesys import get_typestore, Stores
-import yaml
-
 from bag_pkg import mcap_io
 from bag_pkg.errors import BagExistsError, BagWriteError
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
-from bag_test_data import (
-    counts_by_topic, IMAGE, INFO, JOINTS, POSE, pose_bytes, SMALL, TYPES, write_recording)
+from bag_test_data import (counts_by_topic, IMAGE, INFO, JOINTS, POSE, pose_bytes, SMALL, TYPES,
+                           write_recording)
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.typesys import get_typestore, Stores
+import yaml
 
 
 def _sorted_by_log_time(written):
@@ -197,14 +197,13 @@ def test_uncompressed_bag_is_read_the_same(tmp_path: Path):
 
 def test_foxglove_ros2msg_decoder_reads_every_message(tmp_path: Path):
     # mcap_ros2 parses the ros2msg schema text the way Foxglove does and decodes the CDR.
-    from mcap_ros2.decoder import DecoderFactory
     write_recording(tmp_path / 'bag', frames=5, image_size=(32, 24))
     decoded = {}
     with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         for _, channel, _, msg in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append(msg)
-    assert {t: len(m) for t, m in decoded.items()} == {t: 5 for t in TYPES}
+    assert {t: len(m) for t, m in decoded.items()} == dict.fromkeys(TYPES, 5)
     assert [m.pose.position.x for m in decoded[POSE]] == [0.0, 1.0, 2.0, 3.0, 4.0]
     assert decoded[IMAGE][0].width == 32 and len(decoded[IMAGE][0].data) == 32 * 24 * 3
     assert list(decoded[JOINTS][2].name) == ['yaw', 'pitch']
