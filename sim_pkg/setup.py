@@ -1,5 +1,5 @@
-import os
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
@@ -20,7 +20,8 @@ setup(
     zip_safe=True,
     maintainer='Instrument tracking maintainers',
     maintainer_email='maintainers@example.com',
-    description='MuJoCo simulation of a dVRK PSM under a dVRK ECM camera, with scenarios and the sim node.',
+    description='MuJoCo simulation of a dVRK PSM under a dVRK ECM camera, with scenarios '
+                'and the sim node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -1,7 +1,9 @@
 """Exceptions of sim_pkg: one base class, one subclass per area."""
+from common_pkg.errors import ParameterError as CommonParameterError
+from common_pkg.errors import ProjectError
 
 
-class SimError(Exception):
+class SimError(ProjectError):
     """Base class of every error sim_pkg raises on purpose."""
 
 
@@ -17,8 +19,8 @@ class TrajectoryError(SimError):
     """A trajectory preset is unknown or its parameters are invalid."""
 
 
-class ParameterError(SimError):
-    """A node or simulator parameter has a bad value."""
+class ParameterError(SimError, CommonParameterError):
+    """A node or simulator parameter has a bad value (also a common_pkg ParameterError)."""
 
 
 class RenderError(SimError):

@@ -4,12 +4,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
-
 from sim_pkg.errors import ModelError, ScenarioError
 
 PACKAGE = 'sim_pkg'
 SCENE_MODEL_FILE = 'dvrk_scene.xml'
-DEFAULT_SCENARIO = 'suture'
 
 
 def share_dir() -> Path:

@@ -11,8 +11,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import load_yaml
 from sim_pkg import dh
 from sim_pkg.errors import ScenarioError, TrajectoryError
 from sim_pkg.model_files import scenario_path
@@ -78,7 +79,7 @@ class Scenario:
     camera: CameraConfig = field(default_factory=CameraConfig)
     ecm: EcmConfig = field(default_factory=EcmConfig)
     lighting: LightingConfig = field(default_factory=LightingConfig)
-    band_rgb: tuple[float, float, float] = (0.0, 0.8, 0.1)
+    band_rgb: tuple[float, float, float] = DEFAULT_BAND_RGB
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     source: str = '<defaults>'
 
@@ -215,18 +216,19 @@ def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
         camera=_camera(d.get('camera'), where),
         ecm=_ecm(d.get('ecm'), where),
         lighting=_lighting(d.get('lighting'), where),
-        band_rgb=parse_band_rgb(instrument.get('band_rgb', [0.0, 0.8, 0.1]),
+        band_rgb=parse_band_rgb(instrument.get('band_rgb', list(DEFAULT_BAND_RGB)),
                                 'instrument.band_rgb', where),
         trajectory=_trajectory(d.get('trajectory'), where),
         source=where,
     )
 
 
-def load_scenario(name_or_path: str = 'suture') -> Scenario:
+def load_scenario(name_or_path: str = DEFAULT_SCENARIO) -> Scenario:
     """Load and validate a built-in scenario by name, or a scenario file by path."""
     path = scenario_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ScenarioError(f'{path}: cannot read scenario: {exc}') from exc
+        raw = load_yaml(path)
+    except YamlInputError as exc:
+        # The message names the file already (nesting bounded, one line).
+        raise ScenarioError(f'cannot read scenario: {exc}') from None
     return scenario_from_dict(raw, str(path))

@@ -12,29 +12,30 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
+from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ECM_JS_TOPIC,
+                                 IMAGE_TOPIC, OPTICAL_FRAME, PSM_JAW_JS_TOPIC, PSM_JS_TOPIC)
+from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
+                                 warn_unknown_parameters)
+from common_pkg.stamps import ns_to_stamp
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (HistoryPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy,
-                       DurabilityPolicy)
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.task import Future
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
-
 from sim_pkg import dh
 from sim_pkg.errors import SimError
 from sim_pkg.run_stats import Pacer, RunStats
-from sim_pkg.sim_config import load_config_scenario, PARAMETERS, ParameterSpec, SimNodeConfig
+from sim_pkg.sim_config import config_from_values, load_config_scenario, PARAMETERS
 from sim_pkg.simulator import ECM_PREFIX, PSM_PREFIX, SimFrame, Simulator
 
-OPTICAL_FRAME = 'ECM_camera_optical'
+NODE_NAME = 'sim_node'
 PSM_DVRK_NAMES = [j.name for j in dh.PSM_JOINTS]
 ECM_DVRK_NAMES = [j.name for j in dh.ECM_JOINTS]
 # Reliable and deep enough that a recorder on a busy 2-core machine loses nothing; KEEP_LAST
@@ -44,32 +45,17 @@ RELIABLE_DEEP = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.VOLATILE)
 
 
-def stamp_from_ns(t_ns: int) -> Time:
-    """Return a builtin_interfaces/Time of integer nanoseconds."""
-    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-
-
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=spec.description)
-    if spec.lo is not None:
-        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-            d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi),
-                                            step=0)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
-                                                         to_value=float(spec.hi), step=0.0)]
-    return d
-
-
 class SimNode(Node):
     """The simulator as a ROS 2 node."""
 
     def __init__(self, context: Context | None = None,
                  parameter_overrides: list[Parameter] | None = None) -> None:
         """Declare and validate the parameters, load the scenario, set up publishers."""
-        super().__init__('sim_node', context=context, parameter_overrides=parameter_overrides)
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         self.first_frame_wall: float | None = None
-        self.config = self._read_config()
+        self.config = config_from_values(declare_parameters(self, PARAMETERS))
+        warn_unknown_parameters(self)
+        refuse_parameter_changes(self, [p.name for p in PARAMETERS])
         self.scenario = load_config_scenario(self.config)
         self.sim = Simulator(self.scenario)
         self.n_frames = self.sim.frames_for_duration(self.scenario.duration_s)
@@ -78,15 +64,13 @@ class SimNode(Node):
         self.stats = RunStats()
         self._done_at: float | None = None
 
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', RELIABLE_DEEP)
-        self.pub_psm = self.create_publisher(JointState, '/PSM1/measured_js', RELIABLE_DEEP)
-        self.pub_jaw = self.create_publisher(JointState, '/PSM1/jaw/measured_js', RELIABLE_DEEP)
-        self.pub_ecm = self.create_publisher(JointState, '/ECM/measured_js', RELIABLE_DEEP)
-        self.pub_info = self.create_publisher(CameraInfo, '/ECM/camera/camera_info',
-                                              RELIABLE_DEEP)
-        self.pub_image = self.create_publisher(Image, '/ECM/camera/image_raw',
-                                               qos_profile_sensor_data)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_clock = self.create_publisher(ClockMsg, CLOCK_TOPIC, RELIABLE_DEEP)
+        self.pub_psm = self.create_publisher(JointState, PSM_JS_TOPIC, RELIABLE_DEEP)
+        self.pub_jaw = self.create_publisher(JointState, PSM_JAW_JS_TOPIC, RELIABLE_DEEP)
+        self.pub_ecm = self.create_publisher(JointState, ECM_JS_TOPIC, RELIABLE_DEEP)
+        self.pub_info = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, RELIABLE_DEEP)
+        self.pub_image = self.create_publisher(Image, IMAGE_TOPIC, qos_profile_sensor_data)
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._info_template = self._camera_info()
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -107,48 +91,6 @@ class SimNode(Node):
             f'({self.n_frames} frames), seed {self.scenario.seed}, band rgb '
             f'{list(self.scenario.band_rgb)}, real-time factor cap '
             f'{rtf:g}{" (none)" if rtf == 0.0 else ""}')
-
-    # --- parameters --------------------------------------------------------------------
-    def _override(self, name: str) -> object:
-        bad = getattr(self, '_parameter_overrides', {}).get(name)
-        return bad.value if bad is not None else '?'
-
-    def _declare(self, spec: ParameterSpec) -> None:
-        try:
-            self.declare_parameter(spec.name, spec.default, _descriptor(spec))
-            return
-        except InvalidParameterValueException:
-            raise SimError(f'parameter {spec.name} = {self._override(spec.name)!r} is out of '
-                           f'range [{spec.lo}, {spec.hi}]: {spec.description}') from None
-        except InvalidParameterTypeException:
-            given = self._override(spec.name)
-        as_float: object = None
-        if isinstance(spec.default, float) and isinstance(given, int) \
-                and not isinstance(given, bool):
-            as_float = float(given)  # '-p duration_s:=5' means 5.0
-        elif isinstance(spec.default, list) and isinstance(given, (list, tuple)) and \
-                all(isinstance(v, int) and not isinstance(v, bool) for v in given):
-            as_float = [float(v) for v in given]  # '-p band_rgb:=[0,1,0]'
-        if as_float is not None:
-            try:
-                self.declare_parameter(spec.name, as_float, _descriptor(spec),
-                                       ignore_override=True)
-                return
-            except InvalidParameterValueException:
-                raise SimError(f'parameter {spec.name} = {given!r} is out of range '
-                               f'[{spec.lo}, {spec.hi}]: {spec.description}') from None
-        expected = ('3 numbers like [0.0, 0.8, 0.1]' if isinstance(spec.default, list)
-                    else type(spec.default).__name__)
-        raise SimError(f'parameter {spec.name} = {given!r} has the wrong type (expected '
-                       f'{expected}): {spec.description}')
-
-    def _read_config(self) -> SimNodeConfig:
-        values = {}
-        for spec in PARAMETERS:
-            self._declare(spec)
-            values[spec.name] = self.get_parameter(spec.name).value
-        values['band_rgb'] = tuple(float(v) for v in values['band_rgb'])
-        return SimNodeConfig(**values)
 
     # --- messages ----------------------------------------------------------------------
     def _camera_info(self) -> CameraInfo:
@@ -173,7 +115,7 @@ class SimNode(Node):
         return msg
 
     def _publish(self, frame: SimFrame) -> None:
-        stamp = stamp_from_ns(frame.t_ns)
+        stamp = ns_to_stamp(frame.t_ns)
         self.pub_clock.publish(ClockMsg(clock=stamp))
         self.pub_psm.publish(self._joint_state(stamp, frame, PSM_PREFIX, PSM_DVRK_NAMES))
         self.pub_jaw.publish(self._joint_state(stamp, frame, PSM_PREFIX, ['jaw']))
@@ -292,7 +234,7 @@ class SimNode(Node):
         }
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray()
-        msg.header.stamp = stamp_from_ns(round(s.sim_time_s * 1e9))
+        msg.header.stamp = ns_to_stamp(round(s.sim_time_s * 1e9))
         msg.status = [status]
         self.pub_diag.publish(msg)
 
@@ -302,30 +244,16 @@ class SimNode(Node):
         super().destroy_node()
 
 
+def _spin(node: SimNode, executor: SingleThreadedExecutor) -> int:
+    """Spin until the node has finished its run; return its exit code."""
+    executor.add_node(node)
+    executor.spin_until_future_complete(node.finished)
+    return node.exit_code
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the sim node; exit 0 when done or interrupted, 1 on a bad parameter."""
-    rclpy.init(args=args)
-    try:
-        node = SimNode()
-    except SimError as exc:
-        print(f'sim_node: error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    code = 0
-    try:
-        rclpy.spin_until_future_complete(node, node.finished)
-        code = node.exit_code
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # A signal shut the context down while the executor was between waits: rclpy then
-        # raises RCLError ('context is not valid') instead of ExternalShutdownException.
-        if rclpy.ok():
-            raise
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(SimNode, args, name=NODE_NAME, spin=_spin)
 
 
 if __name__ == '__main__':

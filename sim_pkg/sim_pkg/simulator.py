@@ -13,20 +13,20 @@ import os
 from pathlib import Path
 import time
 
+from common_pkg.contract import CAMERA_SITE, ECM, OPTICAL_FRAME, PSM
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-
 from sim_pkg import dh
 from sim_pkg.errors import ModelError, ParameterError, RenderError
 from sim_pkg.model_files import scene_model_path
 from sim_pkg.scenario import Scenario
 from sim_pkg.trajectories import make_trajectory, PSM_COMMAND_JOINTS
 
-PSM_PREFIX = 'PSM1_'
-ECM_PREFIX = 'ECM_'
-CAMERA_NAME = 'ECM_camera'
-BAND_GEOM = 'PSM1_band'
+PSM_PREFIX = f'{PSM}_'
+ECM_PREFIX = f'{ECM}_'
+CAMERA_NAME = CAMERA_SITE
+BAND_GEOM = f'{PSM}_band'
 MAX_PHYSICS_TIMESTEP_S = 0.001
 PSM_JOINT_NAMES = tuple(f'{PSM_PREFIX}{n}' for n in PSM_COMMAND_JOINTS)  # incl. PSM1_jaw
 ECM_JOINT_NAMES = tuple(f'{ECM_PREFIX}{j.name}' for j in dh.ECM_JOINTS)
@@ -218,7 +218,7 @@ class Simulator:
 
     def site_in_camera(self, name: str) -> NDArray[np.float64]:
         """Return the 4x4 pose of a site in ECM_camera_optical."""
-        return np.linalg.inv(self.site_pose('ECM_camera_optical')) @ self.site_pose(name)
+        return np.linalg.inv(self.site_pose(OPTICAL_FRAME)) @ self.site_pose(name)
 
     def close(self) -> None:
         """Release the renderer."""

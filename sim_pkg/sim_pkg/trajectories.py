@@ -18,7 +18,6 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from sim_pkg.errors import TrajectoryError
 
 PSM_COMMAND_JOINTS = ('yaw', 'pitch', 'insertion', 'roll', 'wrist_pitch', 'wrist_yaw', 'jaw')

@@ -1,14 +1,14 @@
 """sim_node parameters without a graph: ranges, sentinels, overrides, the shipped YAML."""
 from dataclasses import fields, replace
 
+from common_pkg.errors import ParameterError
 import pytest
-import yaml
-
-from sim_pkg.errors import ParameterError
+from sim_pkg.errors import SimError
 from sim_pkg.model_files import config_path
 from sim_pkg.scenario import load_scenario
-from sim_pkg.sim_config import (apply_overrides, load_config_scenario, PARAMETERS,
-                                SimNodeConfig, validate_config)
+from sim_pkg.sim_config import (apply_overrides, config_from_values, load_config_scenario,
+                                PARAMETERS, SimNodeConfig, validate_config)
+import yaml
 
 
 def test_yaml_defaults_match_the_declared_parameters():
@@ -22,15 +22,28 @@ def test_yaml_defaults_match_the_declared_parameters():
     validate_config(SimNodeConfig())
 
 
-@pytest.mark.parametrize('spec', [p for p in PARAMETERS if p.lo is not None],
+@pytest.mark.parametrize('spec', [p for p in PARAMETERS
+                                  if p.min_value is not None and not p.is_list],
                          ids=lambda p: p.name)
 def test_every_numeric_parameter_rejects_values_out_of_range(spec):
     kind = type(spec.default)
-    for bad in (spec.lo - 1, spec.hi + 1):
+    for bad in (spec.min_value - 1, spec.max_value + 1):
         config = replace(SimNodeConfig(), **{spec.name: kind(bad)})
         with pytest.raises(ParameterError) as info:
             validate_config(config)
-        assert spec.name in str(info.value) and str(spec.hi) in str(info.value)
+        assert spec.name in str(info.value) and spec.allowed() in str(info.value)
+
+
+def test_sim_parameter_errors_are_sim_errors_too():
+    with pytest.raises(SimError):
+        validate_config(SimNodeConfig(width=0))
+
+
+def test_values_build_the_config_and_unknown_names_stay_out():
+    config = config_from_values({'duration_s': 3.0, 'band_rgb': [0.0, 1.0, 0.0],
+                                 'no_such_name': 1})
+    assert config.duration_s == 3.0 and config.band_rgb == (0.0, 1.0, 0.0)
+    assert config_from_values({}) == SimNodeConfig()
 
 
 @pytest.mark.parametrize('changes, name', [

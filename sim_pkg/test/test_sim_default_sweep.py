@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-
 from sim_pkg.scenario import load_scenario
 from sim_pkg.scene_generator import BAND_LENGTH_M, SHAFT_RADIUS_M, TISSUE_TOP_Z_M
 from sim_pkg.simulator import Simulator

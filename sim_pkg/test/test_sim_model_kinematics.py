@@ -5,7 +5,6 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from sim_pkg import dh
 from sim_pkg.model_files import scene_model_path
 from sim_pkg.scene_generator import generate_mjcf

@@ -5,11 +5,11 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
@@ -39,8 +39,8 @@ def probe():
     executor.add_node(node)
     got: dict[str, list] = {k: [] for k in ('clock', 'psm', 'jaw', 'ecm', 'info', 'image',
                                             'diag')}
-    topics = [('clock', Clock, '/clock', RELIABLE), ('psm', JointState, '/PSM1/measured_js',
-                                                      RELIABLE),
+    topics = [('clock', Clock, '/clock', RELIABLE),
+              ('psm', JointState, '/PSM1/measured_js', RELIABLE),
               ('jaw', JointState, '/PSM1/jaw/measured_js', RELIABLE),
               ('ecm', JointState, '/ECM/measured_js', RELIABLE),
               ('info', CameraInfo, '/ECM/camera/camera_info', RELIABLE),
@@ -120,7 +120,7 @@ def test_every_topic_every_frame_with_the_frame_stamp(probe):
     ('band_rgb:=[0.0,2.0,0.0]', ['band_rgb']),
     ('band_rgb:=[0,2,0]', ['band_rgb']),
     ('duration_s:=-3', ['duration_s', '-3', '86400']),
-    ('seed:=1.5', ['seed', '1.5', 'wrong type']),
+    ('seed:=1.5', ['seed', '1.5', 'an integer']),
 ])
 def test_bad_parameter_is_one_clear_line_and_exit_1(param, words):
     proc = subprocess.run(_sim_cmd(param), env=os.environ.copy(), capture_output=True,
@@ -132,6 +132,19 @@ def test_bad_parameter_is_one_clear_line_and_exit_1(param, words):
     assert len(lines) == 1
     for w in words:
         assert w in lines[0]
+
+
+def test_a_misspelt_parameter_is_named_in_one_warning_and_the_run_goes_on():
+    proc = subprocess.run(_sim_cmd('duraton_s:=5.0', 'duration_s:=0.1', 'width:=160',
+                                   'height:=120', 'real_time_factor:=0.0',
+                                   'start_delay_s:=0.0', 'linger_s:=0.0', 'ack_timeout_s:=0.0'),
+                          env=os.environ.copy(), capture_output=True, timeout=60)
+    err = proc.stderr.decode()
+    assert proc.returncode == 0 and 'Traceback' not in err, err
+    warnings = [line for line in err.splitlines() if 'unknown parameter' in line]
+    assert len(warnings) == 1, err
+    assert 'duraton_s' in warnings[0] and 'duration_s' in warnings[0], warnings[0]
+    assert 'published 3 frames' in err, err
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

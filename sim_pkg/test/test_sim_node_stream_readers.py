@@ -7,8 +7,8 @@ import time
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
-from sensor_msgs.msg import Image, JointState
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, JointState
 
 pytestmark = pytest.mark.ros
 RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
@@ -17,7 +17,6 @@ STREAMS = [(Image, '/ECM/camera/image_raw', qos_profile_sensor_data),
 
 
 def test_the_first_frame_waits_for_the_second_reader_of_every_stream():
-    from sensor_msgs.msg import CameraInfo
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     first = rclpy.create_node('reader_one', context=ctx)

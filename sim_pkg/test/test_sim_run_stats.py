@@ -1,10 +1,11 @@
 """Pacing and statistics of the sim loop, on a fake clock."""
 import pytest
-
 from sim_pkg.run_stats import Pacer, RunStats
 
 
 class FakeClock:
+    """A clock the test moves by hand."""
+
     def __init__(self):
         self.t = 100.0
 

@@ -2,12 +2,11 @@
 from pathlib import Path
 
 import pytest
-import yaml
-
 from sim_pkg.errors import ScenarioError
 from sim_pkg.model_files import scenario_names, scenario_path
 from sim_pkg.scenario import load_scenario, scenario_from_dict
 from sim_pkg.trajectories import PRESET_PARAMS
+import yaml
 
 
 def test_built_in_scenarios_load_and_cover_every_preset():

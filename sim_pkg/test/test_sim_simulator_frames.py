@@ -3,8 +3,8 @@ import math
 
 import numpy as np
 import pytest
-
-from sim_pkg.scenario import CameraConfig, load_scenario
+from sim_pkg.model_files import scene_model_path
+from sim_pkg.scenario import CameraConfig, EcmConfig, load_scenario
 from sim_pkg.simulator import camera_matrix, PSM_JOINT_NAMES, Simulator, substeps_per_frame
 
 
@@ -104,7 +104,6 @@ def test_camera_matrix_matches_the_rendered_image_to_a_fifth_of_a_pixel(tmp_path
     # A small blue sphere at a known point in the optical frame, off the axis so that a
     # flip or a half-pixel offset of the principal point would show; its rendered centroid
     # must be K's projection of its centre.
-    from sim_pkg.model_files import scene_model_path
     sc = load_scenario('suture')
     probe = Simulator(sc, render=False)
     optical = probe.site_pose('ECM_camera_optical')
@@ -144,7 +143,6 @@ def test_lockstep_at_other_rates(rate_hz):
 
 
 def test_ecm_joint_positions_move_the_camera():
-    from sim_pkg.scenario import EcmConfig
     base = Simulator(load_scenario('suture'), render=False)
     deeper = Simulator(load_scenario('suture').with_overrides(
         ecm=EcmConfig(insertion=0.08)), render=False)

@@ -1,10 +1,9 @@
 """Trajectory presets: start at rest, stay in limits, continuous acceleration, seeded."""
 import numpy as np
 import pytest
-
 from sim_pkg import dh
-from sim_pkg.trajectories import (make_trajectory, min_jerk, min_jerk_integral,
-                                  PRESET_PARAMS, SAFE_LOWER, SAFE_UPPER)
+from sim_pkg.trajectories import (make_trajectory, min_jerk, min_jerk_integral, PRESET_PARAMS,
+                                  SAFE_LOWER, SAFE_UPPER)
 
 DURATION_S = 40.0
 LIMITS_LO = np.r_[dh.PSM.lower, dh.PSM_JAW_LIMITS[0]]
