@@ -15,14 +15,13 @@ import subprocess
 import sys
 from typing import Callable
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CameraInfo, Image
-
-from bag_pkg.reader import BagReader
-from bag_pkg.writer import BagWriter
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.image_conversion import fill_image_msg
 
 EXE = Path(sys.executable).parent / 'retrack_bag'

@@ -15,7 +15,6 @@ import subprocess
 import sys
 
 import pytest
-
 from tracker_pkg.node_config import PARAMETERS, ParamSpec
 
 EXE = Path(sys.executable).parent / 'tracker_node'

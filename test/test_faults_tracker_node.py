@@ -19,17 +19,17 @@ import time
 from typing import Callable, Iterator
 
 from ament_index_python.packages import get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CameraInfo, Image
-
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
-from tracker_pkg.image_conversion import ALL_ENCODINGS, SUPPORTED_ENCODINGS, fill_image_msg
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
+from tracker_pkg.image_conversion import ALL_ENCODINGS, fill_image_msg, SUPPORTED_ENCODINGS
 
 pytestmark = pytest.mark.ros
 
@@ -139,7 +139,7 @@ def tracker(tmp_path_factory: pytest.TempPathFactory, module_ros_domain: int
 
 
 def _encoding_frame(encoding: str, t_ns: int) -> Image:
-    """A frame whose size and data are right for 3 bytes per pixel, in any encoding."""
+    """Return a frame whose size and data are right for 3 bytes per pixel, in any encoding."""
     return _stamp(Image(height=H, width=W, encoding=encoding, step=W * 3,
                         data=bytes(W * 3 * H)), t_ns)
 
@@ -190,7 +190,6 @@ def _not_cdr(rng: np.random.Generator, template: bytes) -> bytes:
 
 
 def test_bytes_that_are_not_cdr_between_good_frames(tracker) -> None:
-    from rclpy.serialization import serialize_message
     proc, peer, _ = tracker
     rng = np.random.default_rng(77)
     image = serialize_message(_stamp(Image(height=2, width=2, encoding='rgb8', step=6,

@@ -7,11 +7,11 @@
   <maintainer email="maintainers@example.com">Instrument tracking maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>common_pkg</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>bag_pkg</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-opencv</exec_depend>

@@ -1,5 +1,5 @@
-import os
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='Instrument tracking maintainers',
     maintainer_email='maintainers@example.com',
-    description="Vision tracker of the instrument band: the paper's V-RBR / V-FL method and the tracker node.",
+    description="Vision tracker of the instrument band: the paper's V-RBR / V-FL method and "
+                'the tracker node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

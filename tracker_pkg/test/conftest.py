@@ -3,10 +3,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from bag_pkg.writer import BagWriter
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
-
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from sim_pkg.scenario import load_scenario
+from sim_pkg.simulator import Simulator
 from tracker_pkg.core import image_geometry as ig
+from tracker_pkg.image_conversion import fill_image_msg
 
 
 @dataclass(frozen=True)
@@ -23,9 +29,6 @@ class TruthFrame:
 
 def _render(scenario_name: str, n_frames: int, every: int, seed: int | None = None
             ) -> list[TruthFrame]:
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-
     scenario = load_scenario(scenario_name)
     if seed is not None:
         scenario = scenario.with_overrides(seed=seed)
@@ -59,13 +62,6 @@ def sim_sequence() -> list[TruthFrame]:
 def write_truth_bag(path, frames: list[TruthFrame], encoding: str = 'rgb8',
                     extra_images: list[tuple[int, bytes]] = ()) -> None:
     """Write a recording like the pipeline's: images, camera info, truth poses, joint states."""
-    from bag_pkg.writer import BagWriter
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import CameraInfo, Image, JointState
-
-    from tracker_pkg.image_conversion import fill_image_msg
-
     with BagWriter(path) as writer:
         writer.add_topic('/ECM/camera/image_raw', 'sensor_msgs/msg/Image')
         writer.add_topic('/ECM/camera/camera_info', 'sensor_msgs/msg/CameraInfo')

@@ -3,10 +3,9 @@ import math
 
 import numpy as np
 import pytest
-
 from tracker_pkg.core.band_model import band_geometry, principal_direction
-from tracker_pkg.core.fit_line import (
-    DirectionResolver, axis_extent_px, fit_line, principal_axis, tip_side_cue)
+from tracker_pkg.core.fit_line import (axis_extent_px, DirectionResolver, fit_line, principal_axis,
+                                       tip_side_cue)
 
 
 def _line_points(angle_rad, n=50, noise=0.0, seed=0):

@@ -4,11 +4,10 @@ import math
 import numpy as np
 import pytest
 from sensor_msgs.msg import CameraInfo, Image
-
 from tracker_pkg.errors import CameraInfoError, ImageFormatError
-from tracker_pkg.image_conversion import (
-    ALL_ENCODINGS, SUPPORTED_ENCODINGS, camera_info_matrix, camera_matrix_from_k,
-    fill_image_msg, image_msg_to_rgb, image_to_rgb, rgb_to_encoding)
+from tracker_pkg.image_conversion import (ALL_ENCODINGS, camera_info_matrix, camera_matrix_from_k,
+                                          fill_image_msg, image_msg_to_rgb, image_to_rgb,
+                                          rgb_to_encoding, SUPPORTED_ENCODINGS)
 
 
 def _rgb(h=6, w=5, seed=0):

@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-
 from tracker_pkg.core import image_geometry as ig
 
 

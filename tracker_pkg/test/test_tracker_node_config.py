@@ -1,12 +1,11 @@
 """The node's parameter table: shipped YAML defaults, checks, calibration file, params files."""
-import pytest
-import yaml
 from ament_index_python.packages import get_package_share_directory
-
+import pytest
 from tracker_pkg.core.tracker import TrackerConfig
 from tracker_pkg.errors import TrackerConfigError
-from tracker_pkg.node_config import (
-    PARAMETERS, PARAMETERS_BY_NAME, load_params_file, node_config_from_values)
+from tracker_pkg.node_config import (load_params_file, node_config_from_values, PARAMETERS,
+                                     PARAMETERS_BY_NAME)
+import yaml
 
 
 def _shipped():

@@ -1,26 +1,26 @@
 """tracker_node on a private rclpy context: poses, stamps, bad input, fuzz, sim time, start-up."""
 import os
+import signal
 import subprocess
 import sys
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
-
 from tracker_pkg.core import image_geometry as ig
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
+from tracker_pkg.frame_queue import FrameQueue
 from tracker_pkg.image_conversion import fill_image_msg
-from tracker_pkg.latest_frame_slot import LatestFrameSlot
 from tracker_pkg.tracker_node import TrackerNode
 
 pytestmark = pytest.mark.ros
@@ -223,24 +223,24 @@ def test_burst_is_bounded_and_every_frame_accounted_for(graph):
     for i in range(40):
         graph.send(rgb, 1000 + i)
     n = graph.node
-    assert graph.wait(lambda: n._slot.put_count > 0 and
-                      n.processed + n.dropped + n.no_camera_info == n._slot.put_count
-                      and len(n._slot) == 0 and len(graph.poses) == n.processed - n.lost,
+    assert graph.wait(lambda: n._queue.put_count > 0 and
+                      n.processed + n.dropped + n.no_camera_info == n._queue.put_count
+                      and len(n._queue) == 0 and len(graph.poses) == n.processed - n.lost,
                       timeout_s=10.0)
     assert n.processed >= 1 and n.no_camera_info == 0
-    slot = LatestFrameSlot()
-    assert slot.put(1) is False and slot.put(2) is True and slot.take(0.0) == 2
-    assert slot.dropped == 1 and slot.take(0.0) is None
+    queue = FrameQueue()
+    assert queue.put(1) is False and queue.put(2) is True and queue.take(0.0) == 2
+    assert queue.dropped == 1 and queue.take(0.0) is None
 
 
 def test_frame_queue_keeps_order_and_drops_the_oldest_when_full():
-    box = LatestFrameSlot(capacity=3)
+    box = FrameQueue(capacity=3)
     assert [box.put(i) for i in range(3)] == [False, False, False]
     assert box.put(3) is True and box.dropped == 1 and len(box) == 3
     assert [box.take(0.0) for _ in range(3)] == [1, 2, 3]
     assert box.take(0.0) is None and box.put_count == 4
     with pytest.raises(ValueError):
-        LatestFrameSlot(capacity=0)
+        FrameQueue(capacity=0)
 
 
 def test_sim_time_latency_uses_the_ros_clock():
@@ -292,7 +292,6 @@ def test_runtime_parameter_changes_are_refused(graph):
 
 @pytest.mark.parametrize('sig', ['SIGINT', 'SIGTERM'])
 def test_node_process_stops_cleanly_on_a_signal(sig):
-    import signal
     exe = os.path.join(os.path.dirname(sys.executable), 'tracker_node')
     proc = subprocess.Popen([exe], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=os.environ.copy())
@@ -310,6 +309,28 @@ def test_node_process_stops_cleanly_on_a_signal(sig):
             proc.wait()
     assert proc.returncode in (0, -signal.SIGTERM), err
     assert 'Traceback' not in err
+
+
+def test_a_misspelt_parameter_is_named_in_one_warning_and_the_node_runs():
+    exe = os.path.join(os.path.dirname(sys.executable), 'tracker_node')
+    proc = subprocess.Popen([exe, '--ros-args', '-p', 'methd:=paper'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        deadline = time.monotonic() + 30.0
+        seen = []
+        while time.monotonic() < deadline and not any('tracking' in s for s in seen):
+            seen.append(proc.stderr.readline())
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = ''.join(seen) + err
+    warnings = [line for line in text.splitlines() if 'unknown parameter' in line]
+    assert len(warnings) == 1, text
+    assert 'methd' in warnings[0] and 'method' in warnings[0], warnings[0]
+    assert proc.returncode == 0 and 'Traceback' not in text, text
 
 
 @pytest.mark.parametrize('arg, name', [('image_topic:=bad-topic', 'image_topic'),

@@ -1,8 +1,7 @@
 """The overlay: V-RBR, crossbar, fit line, static graph and status, on a copy of the frame."""
 import numpy as np
-
-from tracker_pkg.core.overlay import OverlayStyle, draw_overlay, status_text
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
+from tracker_pkg.core.overlay import draw_overlay, OverlayStyle, status_text
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig, TrackResult
 
 

@@ -1,10 +1,10 @@
 """Unit tests of the projections and the calibration file (write, read back, errors)."""
+from ament_index_python.packages import get_package_share_directory
 import numpy as np
 import pytest
-
-from tracker_pkg.core.projection import (
-    Calibration, PaperCalibration, load_calibration, paper_position_m, pinhole_position_m,
-    quadratic, save_calibration, screen_plane_cm)
+from tracker_pkg.core.projection import (Calibration, load_calibration, paper_position_m,
+                                         PaperCalibration, pinhole_position_m, quadratic,
+                                         save_calibration, screen_plane_cm)
 from tracker_pkg.errors import CalibrationError
 
 K = np.array([[415.7, 0.0, 319.5], [0.0, 415.7, 239.5], [0.0, 0.0, 1.0]])
@@ -42,7 +42,6 @@ def test_calibration_defaults_when_keys_are_missing(tmp_path):
 
 
 def test_shipped_calibration_file_loads():
-    from ament_index_python.packages import get_package_share_directory
     path = f'{get_package_share_directory("tracker_pkg")}/config/paper_calibration.yaml'
     cal = load_calibration(path)
     assert cal.paper.cm_per_px == pytest.approx(0.0245)

@@ -1,19 +1,21 @@
 """retrack_bag: write a recording, re-track it offline, read the estimates back; CLI errors."""
 import os
+import shutil
 import subprocess
 import sys
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
-from geometry_msgs.msg import PoseStamped
-from sensor_msgs.msg import Image
-
-from bag_pkg.reader import BagReader
+from sensor_msgs.msg import CameraInfo, Image
+from tracker_pkg import retrack_cli
+from tracker_pkg.cdr_messages import camera_info_k_from_cdr, parse_image_cdr, pose_stamped_cdr
 from tracker_pkg.core import image_geometry as ig
-from tracker_pkg.errors import RetrackError
-from tracker_pkg.cdr_messages import parse_image_cdr
-from tracker_pkg.retrack import RetrackOptions, retrack_bag
+from tracker_pkg.errors import ImageFormatError, RetrackError
+from tracker_pkg.retrack import retrack_bag, RetrackOptions
 
 EXE = os.path.join(os.path.dirname(sys.executable), 'retrack_bag')
 
@@ -24,7 +26,7 @@ def recording(tmp_path_factory, sim_sequence, truth_bag_writer):
     bad = Image()
     bad.encoding = 'mono8'
     truth_bag_writer(path, sim_sequence[:30],
-                             extra_images=[(sim_sequence[29].t_ns + 5000, serialize_message(bad))])
+                     extra_images=[(sim_sequence[29].t_ns + 5000, serialize_message(bad))])
     return path, sim_sequence[:30]
 
 
@@ -62,6 +64,7 @@ def test_retrack_writes_estimates_with_image_stamps(recording, tmp_path):
 
 
 def test_retrack_output_opens_with_rosbags(recording, tmp_path):
+    # rosbags is a tool of the workspace's venv, not of a ROS install: imported only here.
     from rosbags.highlevel import AnyReader
     path, _ = recording
     out = tmp_path / 'out'
@@ -137,9 +140,39 @@ def test_cli_runs_and_prints_a_summary(recording, tmp_path):
     assert proc.returncode == 1 and 'band_h_max' in proc.stderr
 
 
+def test_cli_names_unknown_params_file_names_in_a_warning_and_runs(recording, tmp_path):
+    path, _ = recording
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    methd: paper\n    band_h_mx: 90\n'
+                      '    method: paper\n')
+    proc = subprocess.run([EXE, str(path), str(tmp_path / 'out'), '--params-file', str(params),
+                           '--no-progress'],
+                          capture_output=True, text=True, timeout=120, env=os.environ.copy())
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if 'unknown parameter' in line]
+    assert len(warnings) == 1, proc.stderr
+    assert warnings[0].startswith('retrack_bag: warning: '), warnings[0]
+    assert 'band_h_mx, methd' in warnings[0] and 'method' in warnings[0], warnings[0]
+    assert '30 estimates' in proc.stdout
+
+
+def test_cli_prints_its_version():
+    proc = subprocess.run([EXE, '--version'], capture_output=True, text=True, timeout=60,
+                          env=os.environ.copy())
+    assert proc.returncode == 0 and proc.stdout.startswith('retrack_bag '), proc.stdout
+
+
+def test_cli_ctrl_c_is_exit_130_without_traceback(tmp_path, monkeypatch, capsys):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(retrack_cli, 'retrack_bag', interrupted)
+    code = retrack_cli.main([str(tmp_path / 'in'), str(tmp_path / 'out'), '--no-progress'])
+    assert code == 130 and 'retrack_bag: interrupted' in capsys.readouterr().err
+
+
 @pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'ECM_camera_optical'])
 def test_pose_cdr_reads_back_with_rclpy(frame_id):
-    from tracker_pkg.cdr_messages import pose_stamped_cdr
     data = pose_stamped_cdr(5_000_000_007, frame_id, (0.1, -0.2, 0.3), (0.9, 0.1, 0.2, 0.3))
     pose = deserialize_message(data, PoseStamped)
     assert (pose.header.stamp.sec, pose.header.stamp.nanosec) == (5, 7)
@@ -151,9 +184,6 @@ def test_pose_cdr_reads_back_with_rclpy(frame_id):
 
 @pytest.mark.parametrize('model, d', [('plumb_bob', [0.1, -0.2, 0.0, 0.01, 0.3]), ('', [])])
 def test_camera_info_k_from_cdr_matches_rclpy(model, d):
-    from sensor_msgs.msg import CameraInfo
-    from tracker_pkg.cdr_messages import camera_info_k_from_cdr
-    from tracker_pkg.errors import ImageFormatError
     info = CameraInfo()
     info.header.frame_id = 'cam'
     info.distortion_model, info.d = model, d
@@ -167,7 +197,6 @@ def test_camera_info_k_from_cdr_matches_rclpy(model, d):
 
 
 def test_truncated_recording_is_retracked_up_to_the_damage(recording, tmp_path):
-    import shutil
     path, _ = recording
     cut = tmp_path / 'cut'
     shutil.copytree(path, cut)
@@ -185,7 +214,6 @@ def test_truncated_recording_is_retracked_up_to_the_damage(recording, tmp_path):
 
 
 def test_empty_bag_is_a_clear_error(tmp_path):
-    from bag_pkg.writer import BagWriter
     empty = tmp_path / 'empty'
     with BagWriter(empty) as writer:
         writer.add_topic('/ECM/camera/image_raw', 'sensor_msgs/msg/Image')

@@ -2,9 +2,8 @@
 import cv2
 import numpy as np
 import pytest
-
-from tracker_pkg.core.segmentation import (
-    HsvRange, clean_mask, find_blobs, long_axis_of_corners, rgb_to_hsv, segment, threshold_hsv)
+from tracker_pkg.core.segmentation import (clean_mask, find_blobs, HsvRange, long_axis_of_corners,
+                                           rgb_to_hsv, segment, threshold_hsv)
 from tracker_pkg.core.virtual_marker import detect_virtual_marker, draw_vrbr, vrbr_corners
 
 

@@ -1,9 +1,13 @@
 """Accuracy on frames rendered by the project's simulator against the projected truth."""
+import dataclasses
+
 import numpy as np
 import pytest
-
+from sim_pkg.scenario import load_scenario
+from sim_pkg.simulator import Simulator
 from tracker_pkg.core import image_geometry as ig
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
+from tracker_pkg.image_conversion import image_to_rgb, rgb_to_encoding, SUPPORTED_ENCODINGS
 
 
 def _errors(frames, config, reset=True):
@@ -65,9 +69,6 @@ def test_smooth_sequence_tracked_in_the_roi_without_flips(sim_sequence):
 
 
 def test_band_of_the_shaft_colour_is_lost():
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-
     scenario = load_scenario('suture').with_overrides(band_rgb=(0.62, 0.63, 0.65))
     with Simulator(scenario) as sim:
         frames = [sim.step().rgb for _ in range(3)]
@@ -77,8 +78,6 @@ def test_band_of_the_shaft_colour_is_lost():
 
 
 def test_every_supported_encoding_gives_the_same_result_on_sim_frames(sim_sweep):
-    from tracker_pkg.image_conversion import SUPPORTED_ENCODINGS, image_to_rgb, rgb_to_encoding
-
     for f in sim_sweep[::12]:
         answers = set()
         for encoding in SUPPORTED_ENCODINGS:
@@ -92,11 +91,6 @@ def test_every_supported_encoding_gives_the_same_result_on_sim_frames(sim_sweep)
 @pytest.mark.parametrize('scale', [0.4, 1.5])
 def test_dim_and_washed_out_lighting(scale):
     """The shaft thresholds follow the lighting (dim: value; bright tissue: Otsu on S)."""
-    import dataclasses
-
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-
     base = load_scenario('random_smooth')
     light = base.lighting
     light = dataclasses.replace(

@@ -1,13 +1,12 @@
 """The Tracker on synthetic frames it is told the truth of: both methods, lost, blobs, colours."""
 import numpy as np
 import pytest
-
 from tracker_pkg.core import image_geometry as ig
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
 from tracker_pkg.core.segmentation import HsvRange
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
 from tracker_pkg.errors import TrackerConfigError
-from tracker_pkg.image_conversion import SUPPORTED_ENCODINGS, image_to_rgb, rgb_to_encoding
+from tracker_pkg.image_conversion import image_to_rgb, rgb_to_encoding, SUPPORTED_ENCODINGS
 
 K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
 # Synthetic frames are flat drawings: no cylinder caps for the cap model to correct.

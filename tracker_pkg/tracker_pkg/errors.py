@@ -4,13 +4,14 @@ Exceptions of tracker_pkg: one base class, one subclass per area.
 Command-line tools turn a TrackerError into one line on stderr and exit code 1; nodes log it
 (throttled) and keep running.
 """
+from common_pkg.errors import ParameterError, ProjectError
 
 
-class TrackerError(Exception):
+class TrackerError(ProjectError):
     """Base class of every error tracker_pkg raises on purpose."""
 
 
-class TrackerConfigError(TrackerError):
+class TrackerConfigError(TrackerError, ParameterError):
     """A parameter of the tracker or the node is invalid (names the parameter and the value)."""
 
 

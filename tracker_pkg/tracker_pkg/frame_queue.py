@@ -1,22 +1,22 @@
 """
-A bounded mailbox between the subscription callback and the tracking worker.
+A bounded drop-oldest frame queue between the subscription callback and the tracking worker.
 
-The callback puts the newest frame; the worker takes the oldest waiting one. When the box is
+The callback puts the newest frame; the worker takes the oldest waiting one. When the queue is
 full, a put drops the oldest waiting frame and counts it, so the queue never grows: a short
 stall (a few frame periods on a busy machine) costs no frame, and under sustained overload
 the tracker keeps up with the newest images and says how many it skipped.
 """
 from __future__ import annotations
 
-import threading
 from collections import deque
+import threading
 from typing import Generic, TypeVar
 
 T = TypeVar('T')
 
 
-class LatestFrameSlot(Generic[T]):
-    """Hold at most `capacity` items; put() into a full box drops (and counts) the oldest."""
+class FrameQueue(Generic[T]):
+    """Hold at most `capacity` items; put() into a full queue drops (and counts) the oldest."""
 
     def __init__(self, capacity: int = 1) -> None:
         if capacity < 1:
@@ -30,7 +30,7 @@ class LatestFrameSlot(Generic[T]):
 
     @property
     def capacity(self) -> int:
-        """Return how many items the box holds at most."""
+        """Return how many items the queue holds at most."""
         return self._capacity
 
     def __len__(self) -> int:

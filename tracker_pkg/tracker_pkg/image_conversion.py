@@ -14,7 +14,6 @@ from typing import Any, Sequence
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-
 from tracker_pkg.errors import CameraInfoError, ImageFormatError
 
 # Channels of the supported encodings and the OpenCV conversion to RGB (None: already RGB).

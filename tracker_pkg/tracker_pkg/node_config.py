@@ -1,56 +1,41 @@
 """
 The tracker node's parameters: one table of names, defaults, descriptions and ranges.
 
-Pure (no rclpy): tracker_node declares every entry of PARAMETERS with a ParameterDescriptor
-built from it, reads them once and calls node_config_from_values, which checks each value and
-builds the typed NodeConfig (with its TrackerConfig). The defaults here are the ones shipped in
-config/tracker_node.yaml (a test keeps the two the same).
+Pure (no rclpy): tracker_node declares every entry of PARAMETERS through
+`common_pkg.node_kit` (which checks each given value with the same specs), then calls
+node_config_from_values, which checks the values again (for callers without a node, such as
+``retrack_bag --params-file``) and builds the typed NodeConfig with its TrackerConfig. The
+defaults here are the ones shipped in config/tracker_node.yaml (a test keeps the two the
+same).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
+from pathlib import Path
 import re
 from typing import Any, Mapping
 
-from tracker_pkg.core.projection import PROJECTIONS, load_calibration
-from tracker_pkg.core.segmentation import MORPH_OPS, HsvRange
-from tracker_pkg.core.tracker import (
-    AXIS_SOURCES, CENTRE_MODELS, DEPTH_SOURCES, METHODS, TrackerConfig)
+from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
+                                 TRACKER_OVERLAY_TOPIC, TRACKER_POSE_TOPIC)
+from common_pkg.errors import ParameterError, YamlInputError
+from common_pkg.params import check_values, ParamSpec
+from common_pkg.yaml_io import load_yaml
+from tracker_pkg.core.projection import load_calibration, PROJECTIONS
+from tracker_pkg.core.segmentation import HsvRange, MORPH_OPS
+from tracker_pkg.core.tracker import (AXIS_SOURCES, CENTRE_MODELS, DEPTH_SOURCES, METHODS,
+                                      TrackerConfig)
 from tracker_pkg.errors import CalibrationError, TrackerConfigError
 
 _D = TrackerConfig()
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One node parameter: name, default (its type is the parameter's), description, range."""
-
-    name: str
-    default: Any
-    description: str
-    min_value: float | None = None
-    max_value: float | None = None
-    choices: tuple[str, ...] | None = None
-
-    def allowed(self) -> str:
-        """Return the allowed values, in words."""
-        if self.choices is not None:
-            return 'one of ' + ', '.join(self.choices)
-        if self.min_value is not None and self.max_value is not None:
-            return f'{self.min_value:g}..{self.max_value:g}'
-        if self.min_value is not None:
-            return f'>= {self.min_value:g}'
-        return 'any value of its type'
-
-
 PARAMETERS: tuple[ParamSpec, ...] = (
     # Topics and publishing.
-    ParamSpec('image_topic', '/ECM/camera/image_raw', 'camera images (sensor-data QoS)'),
-    ParamSpec('camera_info_topic', '/ECM/camera/camera_info', 'camera info (intrinsics K)'),
-    ParamSpec('pose_topic', '/PSM1/tracker/marker_pose', 'estimates (PoseStamped, reliable)'),
-    ParamSpec('overlay_topic', '/PSM1/tracker/overlay', 'overlay images (rgb8)'),
-    ParamSpec('frame_id', 'ECM_camera_optical',
+    ParamSpec('image_topic', IMAGE_TOPIC, 'camera images (sensor-data QoS)'),
+    ParamSpec('camera_info_topic', CAMERA_INFO_TOPIC, 'camera info (intrinsics K)'),
+    ParamSpec('pose_topic', TRACKER_POSE_TOPIC, 'estimates (PoseStamped, reliable)'),
+    ParamSpec('overlay_topic', TRACKER_OVERLAY_TOPIC, 'overlay images (rgb8)'),
+    ParamSpec('frame_id', OPTICAL_FRAME,
               'frame of the estimates; empty: the image header frame'),
     ParamSpec('pose_queue_depth', 100, 'depth of the reliable pose publisher queue', 1, 10000),
     ParamSpec('frame_queue_size', 4,
@@ -131,43 +116,6 @@ class NodeConfig:
     tracker: TrackerConfig
 
 
-def check_value(spec: ParamSpec, value: Any) -> Any:
-    """
-    Check one value against its spec and return it.
-
-    :raises TrackerConfigError: naming the parameter, the value and what is allowed.
-    """
-    def bad() -> TrackerConfigError:
-        return TrackerConfigError(f'parameter {spec.name} = {value!r} is invalid: allowed '
-                                  f'{spec.allowed()}')
-
-    kind = type(spec.default)
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise bad()
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad()
-    elif kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad()
-        value = float(value)
-        if not math.isfinite(value):
-            raise bad()
-    elif kind is str:
-        if not isinstance(value, str):
-            raise bad()
-        if spec.choices is not None and value not in spec.choices:
-            raise bad()
-        return value
-    if spec.min_value is not None and value < spec.min_value:
-        raise bad()
-    if spec.max_value is not None and value > spec.max_value:
-        raise bad()
-    return value
-
-
 _TOPIC_PARAMETERS = ('image_topic', 'camera_info_topic', 'pose_topic', 'overlay_topic')
 # ROS 2 topic names: tokens of letters, digits and underscores (not starting with a digit)
 # separated by single slashes, optionally absolute (leading /) or private (leading ~/).
@@ -184,7 +132,7 @@ def check_topic_name(name: str, value: str) -> str:
         raise TrackerConfigError(
             f'parameter {name} = {value!r} is not a valid ROS topic name: allowed tokens of '
             'letters, digits and single underscores (not starting with a digit) separated by '
-            "'/', e.g. /ECM/camera/image_raw")
+            f"'/', e.g. {IMAGE_TOPIC}")
     return value
 
 
@@ -197,10 +145,12 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
 
     :raises TrackerConfigError: an unknown name, a bad value or an unusable calibration file.
     """
-    unknown = set(values) - set(PARAMETERS_BY_NAME)
+    try:
+        v, unknown = check_values(PARAMETERS, values)
+    except ParameterError as exc:
+        raise TrackerConfigError(str(exc)) from None
     if unknown:
-        raise TrackerConfigError(f'unknown parameter(s): {", ".join(sorted(unknown))}')
-    v = {p.name: check_value(p, values.get(p.name, p.default)) for p in PARAMETERS}
+        raise TrackerConfigError(f'unknown parameter(s): {", ".join(unknown)}')
     for name in _TOPIC_PARAMETERS:
         check_topic_name(name, v[name])
     band = HsvRange(v['band_h_min'], v['band_h_max'], v['band_s_min'], v['band_s_max'],
@@ -252,16 +202,12 @@ def load_params_file(path: str, node_name: str = 'tracker_node') -> dict[str, An
 
     :raises TrackerConfigError: missing or unreadable file, or not in the params-file form.
     """
-    import yaml
-
+    if not Path(path).exists():
+        raise TrackerConfigError(f'params file not found: {path}')
     try:
-        with open(path, encoding='utf-8') as f:
-            data = yaml.safe_load(f)
-    except FileNotFoundError:
-        raise TrackerConfigError(f'params file not found: {path}') from None
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise TrackerConfigError(f'cannot read params file {path}: '
-                                 f'{str(exc).splitlines()[0]}') from None
+        data = load_yaml(path)
+    except YamlInputError as exc:
+        raise TrackerConfigError(f'cannot read params file: {exc}') from None
     if not isinstance(data, dict):
         raise TrackerConfigError(f'{path}: not a ROS 2 params file (expected /**: '
                                  'ros__parameters:)')

@@ -13,12 +13,13 @@ from dataclasses import dataclass
 import time
 from typing import Callable
 
-import numpy as np
-
 from bag_pkg.errors import BagError
 from bag_pkg.qos import qos_profile
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
+from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, PSM,
+                                 TRACKER_POSE_TOPIC)
+import numpy as np
 from tracker_pkg.cdr_messages import camera_info_k_from_cdr, parse_image_cdr, pose_stamped_cdr
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
 from tracker_pkg.core.tracker import Tracker, TrackerConfig, TrackResult
@@ -28,17 +29,17 @@ from tracker_pkg.image_conversion import camera_matrix_from_k, image_to_rgb
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
-TRACKER_PREFIX = '/PSM1/tracker/'
+TRACKER_PREFIX = f'/{PSM}/tracker/'
 
 
 @dataclass(frozen=True)
 class RetrackOptions:
     """Topics and choices of a re-tracking run."""
 
-    image_topic: str = '/ECM/camera/image_raw'
-    camera_info_topic: str = '/ECM/camera/camera_info'
-    pose_topic: str = '/PSM1/tracker/marker_pose'
-    frame_id: str = 'ECM_camera_optical'
+    image_topic: str = IMAGE_TOPIC
+    camera_info_topic: str = CAMERA_INFO_TOPIC
+    pose_topic: str = TRACKER_POSE_TOPIC
+    frame_id: str = OPTICAL_FRAME
     copy_images: bool = False
     compression: str = 'zstd'
 

@@ -15,7 +15,6 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-
 _STEPS = np.arange(64, dtype=np.float64)
 
 

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-
 from tracker_pkg.core.tracker import TrackResult
 
 _SHIFT = 4

@@ -29,12 +29,13 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
+from common_pkg.errors import YamlInputError
+from common_pkg.yaml_io import load_yaml
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-import yaml
-
-from tracker_pkg.core.image_geometry import CM_PER_M, CM_PER_PIXEL, back_project_pixel
+from tracker_pkg.core.image_geometry import back_project_pixel, CM_PER_M, CM_PER_PIXEL
 from tracker_pkg.errors import CalibrationError
+import yaml
 
 PROJECTIONS = ('pinhole', 'paper')
 CALIBRATION_FORMAT = 'tracker_calibration/1'
@@ -116,14 +117,13 @@ def load_calibration(path: str | Path) -> Calibration:
     :raises CalibrationError: missing or unreadable file, wrong format, invalid values.
     """
     p = Path(path)
+    if not p.exists():
+        raise CalibrationError(f'{p}: calibration file not found')
     try:
-        data = yaml.safe_load(p.read_text())
-    except FileNotFoundError:
-        raise CalibrationError(f'{p}: calibration file not found') from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CalibrationError(f'{p}: cannot read calibration file: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f'{p}: not valid YAML: {exc}'.splitlines()[0]) from None
+        data = load_yaml(p)
+    except YamlInputError as exc:
+        # One line that names the file (nesting bounded).
+        raise CalibrationError(f'cannot read calibration file: {exc}') from None
     if not isinstance(data, dict):
         raise CalibrationError(f'{p}: expected a mapping with format: {CALIBRATION_FORMAT}')
     if data.get('format') != CALIBRATION_FORMAT:

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-
 from tracker_pkg.core import image_geometry as ig
 
 _SHIFT = 4

@@ -26,16 +26,15 @@ import time
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-
 from tracker_pkg.core import image_geometry as ig
 from tracker_pkg.core.band_model import band_geometry, principal_direction
-from tracker_pkg.core.fit_line import (
-    DirectionResolver, axis_extent_px, fit_line, principal_axis, tip_side_cue)
-from tracker_pkg.core.projection import (
-    PROJECTIONS, PaperCalibration, paper_position_m, pinhole_position_m)
-from tracker_pkg.core.segmentation import (
-    MORPH_OPS, HsvRange, blob_from_contour, clean_mask, find_blobs, find_contours,
-    rgb_to_hsv, threshold_hsv)
+from tracker_pkg.core.fit_line import (axis_extent_px, DirectionResolver, fit_line, principal_axis,
+                                       tip_side_cue)
+from tracker_pkg.core.projection import (paper_position_m, PaperCalibration, pinhole_position_m,
+                                         PROJECTIONS)
+from tracker_pkg.core.segmentation import (blob_from_contour, clean_mask, find_blobs,
+                                           find_contours, HsvRange, MORPH_OPS, rgb_to_hsv,
+                                           threshold_hsv)
 from tracker_pkg.core.virtual_marker import detect_virtual_marker, draw_vrbr, vrbr_corners
 from tracker_pkg.errors import TrackerConfigError
 

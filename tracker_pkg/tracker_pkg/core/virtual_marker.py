@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-
-from tracker_pkg.core.segmentation import HsvRange, find_contours, rgb_to_hsv, threshold_hsv
+from tracker_pkg.core.segmentation import find_contours, HsvRange, rgb_to_hsv, threshold_hsv
 
 # Sub-pixel precision of the drawing (cv2.fillPoly shift): 1/16 px.
 _DRAW_SHIFT = 4
