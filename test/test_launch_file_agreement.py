@@ -15,6 +15,7 @@ import pytest
 from sim_pkg.model_files import scenario_path
 from validation_pkg.pipeline import pipeline_cli
 from validation_pkg.pipeline.graph import pipeline_nodes
+from validation_pkg.pipeline.pipeline_cli import child_env
 from validation_pkg.pipeline.supervisor import node_command
 import yaml
 
@@ -102,7 +103,6 @@ def test_launch_ends_when_the_simulator_ends(launch_entities):
 
 
 def test_launch_file_sets_the_dds_profile_like_run_pipeline(monkeypatch):
-    from validation_pkg.pipeline.pipeline_cli import child_env
     for name, mod in _fake_launch_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)

@@ -7,6 +7,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from sim_pkg.model_files import scene_model_path
+from tracker_pkg.core.image_geometry import quat_wxyz_to_matrix
 from validation_pkg.errors import JointStateError, KinematicsError
 from validation_pkg.truth.model import (ECM_JOINTS, joint_positions_by_name,
                                         matrix_to_position_quat, PSM_JOINTS, TruthModel)
@@ -118,7 +120,6 @@ def test_missing_model_and_missing_frame_are_kinematics_errors(tmp_path: Path) -
 
 
 def test_pose_to_position_and_quaternion_round_trip(model_file: Path) -> None:
-    from tracker_pkg.core.image_geometry import quat_wxyz_to_matrix
     poses = TruthModel(model_file).poses([0.2, -0.3, 0.1, 1.0, 0.2, 0.3], [0.1, 0.2, 0.05, 0.3])
     xyz, quat = matrix_to_position_quat(poses.T_cam_marker)
     np.testing.assert_allclose(xyz, poses.T_cam_marker[:3, 3])
@@ -126,7 +127,6 @@ def test_pose_to_position_and_quaternion_round_trip(model_file: Path) -> None:
 
 
 def test_the_project_scene_is_read_by_pinocchios_own_mjcf_parser() -> None:
-    from sim_pkg.model_files import scene_model_path
     assert TruthModel(scene_model_path()).loaded_by == 'mjcf'
 
 

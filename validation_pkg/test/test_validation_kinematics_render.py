@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import mujoco
 import numpy as np
 import pytest
 from sim_pkg.model_files import scene_model_path
@@ -29,7 +30,6 @@ def test_scene_truth_equals_mujoco_over_random_configurations() -> None:
         for prefix, names, values in (('PSM1', PSM_JOINTS, psm), ('ECM', ECM_JOINTS, ecm)):
             for name, value in zip(names, values):
                 sim.data.qpos[qadr[f'{prefix}_{name}']] = value
-        import mujoco
         mujoco.mj_kinematics(sim.model, sim.data)
         poses = truth.poses(psm, ecm)
         worst = max(worst,

@@ -14,13 +14,22 @@ import sys
 import time
 
 from bag_pkg.reader import BagReader
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE
+from validation_pkg.pipeline.supervisor import resolve_share_file
 import yaml
 
 pytestmark = pytest.mark.ros
@@ -36,8 +45,6 @@ POSE = '/PSM1/truth/marker_pose'
 
 @pytest.fixture
 def dds_env(monkeypatch):
-    from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE
-    from validation_pkg.pipeline.supervisor import resolve_share_file
     monkeypatch.setenv(DDS_PROFILE_ENV, str(resolve_share_file(DDS_PROFILE_FILE)))
     return dict(os.environ)
 
@@ -46,7 +53,6 @@ class Graph:
     """A private rclpy context with a node for publishing and watching /diagnostics."""
 
     def __init__(self):
-        from diagnostic_msgs.msg import DiagnosticArray
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node('recorder_test_graph', context=self.context)
@@ -103,7 +109,6 @@ def stop(process: subprocess.Popen, sig: int) -> tuple:
 
 
 def image_msg(i: int, width: int = 640, height: int = 480):
-    from sensor_msgs.msg import Image
     msg = Image(height=height, width=width, encoding='rgb8', step=width * 3)
     msg.header.stamp.sec = i
     msg.data = np.full((height, width, 3), i % 256, np.uint8).tobytes()
@@ -111,7 +116,6 @@ def image_msg(i: int, width: int = 640, height: int = 480):
 
 
 def pose_msg(i: int):
-    from geometry_msgs.msg import PoseStamped
     msg = PoseStamped()
     msg.header.stamp.sec = i
     msg.header.frame_id = 'ECM_camera_optical'
@@ -132,8 +136,6 @@ def check_with_rosbags(bag: Path) -> dict:
             seen[connection.topic] += 1
     assert seen == expected
     # And the Foxglove-style reader: the ros2msg schemas parse and every message decodes.
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
     with open(bag / f'{bag.name}_0.mcap', 'rb') as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert sum(1 for _ in reader.iter_decoded_messages()) == sum(expected.values())
@@ -210,8 +212,6 @@ def test_sigkill_loses_at_most_the_open_chunk_and_recover_bag_restores(
     assert counts[POSE] == 40
     with BagReader(bag) as reader:
         xs = [m.data for m in reader.messages([POSE])]
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import deserialize_message
     assert [deserialize_message(d, PoseStamped).pose.position.x for d in xs] == list(
         map(float, range(40)))
 
@@ -239,8 +239,6 @@ def test_sigkill_while_publishing_loses_only_the_last_chunk_interval(
     result = subprocess.run([str(BIN / 'recover_bag'), str(bag)], env=dds_env,
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import deserialize_message
     with BagReader(bag) as reader:
         got = {int(deserialize_message(m.data, PoseStamped).pose.position.x)
                for m in reader.messages([POSE])}
@@ -253,7 +251,6 @@ def test_sigkill_while_publishing_loses_only_the_last_chunk_interval(
 
 
 def test_late_topic_and_restarting_publisher_are_recorded(tmp_path: Path, dds_env, graph):
-    from std_msgs.msg import String
     bag = tmp_path / 'bag'
     recorder = start_recorder(bag, dds_env, 'topics:=[/late,/restart]')
     try:

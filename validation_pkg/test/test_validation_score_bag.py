@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from bag_pkg.reader import BagReader
 import numpy as np
 import pytest
 from tracker_pkg.core.image_geometry import unwrap_angle_deg
@@ -147,7 +148,6 @@ def test_outputs_score_json_report_and_table(tmp_path: Path) -> None:
 
 
 def test_scoring_reads_only_the_needed_chunks(tmp_path: Path) -> None:
-    from bag_pkg.reader import BagReader
     spec = SyntheticSpec(frames=120, image_payload_size=(320, 240))
     write_synthetic_bag(tmp_path / 'bag', spec)
     needed = ['/ECM/camera/camera_info', '/PSM1/truth/marker_pose', '/PSM1/tracker/marker_pose']

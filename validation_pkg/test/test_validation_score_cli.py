@@ -8,7 +8,10 @@ import shutil
 import subprocess
 import sys
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
 import pytest
+from validation_pkg.scoring.score_cli import score_and_print
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
 
@@ -81,7 +84,6 @@ def test_empty_file(good_bag: Path, tmp_path: Path) -> None:
 
 
 def test_empty_bag(tmp_path: Path) -> None:
-    from bag_pkg.writer import BagWriter
     with BagWriter(tmp_path / 'empty'):
         pass
     _assert_one_line_error(_run(str(tmp_path / 'empty')), 'holds no messages')
@@ -133,7 +135,6 @@ def test_bad_options_are_one_line_errors(good_bag: Path) -> None:
 
 def test_score_and_print_for_the_pipeline(good_bag: Path, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    from validation_pkg.scoring.score_cli import score_and_print
     assert score_and_print(good_bag, tmp_path / 'out') == 0
     out = capsys.readouterr().out
     assert 'Table III' in out and (tmp_path / 'out' / 'report.md').is_file()
@@ -143,7 +144,6 @@ def test_score_and_print_for_the_pipeline(good_bag: Path, tmp_path: Path,
 
 
 def test_corrupt_chunk_is_skipped_with_a_warning(tmp_path: Path) -> None:
-    from bag_pkg.reader import BagReader
     bag = tmp_path / 'corrupt'
     write_synthetic_bag(bag, SyntheticSpec(frames=600, image_payload_size=(64, 48),
                                            chunk_size_bytes=32 * 1024))

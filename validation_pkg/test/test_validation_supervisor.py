@@ -1,12 +1,14 @@
 """Tests of the pipeline supervisor with small stand-in processes (no ROS needed)."""
 from pathlib import Path
 import signal
+import subprocess
 import sys
 import textwrap
 import time
 
+from common_pkg.contract import DEFAULT_BAND_RGB
 import pytest
-from validation_pkg.pipeline.graph import NodeSpec
+from validation_pkg.pipeline.graph import NodeSpec, tracker_overrides_for_band
 from validation_pkg.pipeline.supervisor import format_param_value, Supervisor
 
 # A stand-in node: prints, then runs until SIGINT (exit 0) or for `run_s` seconds (exit code).
@@ -154,7 +156,6 @@ def test_format_param_value(value, text):
 
 
 def test_tracker_hue_window_follows_the_band_colour():
-    from validation_pkg.pipeline.graph import DEFAULT_BAND_RGB, tracker_overrides_for_band
     assert tracker_overrides_for_band(DEFAULT_BAND_RGB) == {}
     blue = tracker_overrides_for_band((0.1, 0.2, 0.9))
     assert blue['band_h_min'] < 115 < blue['band_h_max']
@@ -180,7 +181,6 @@ def test_consumers_settle_before_they_are_stopped(tmp_path):
 
 
 def test_run_pipeline_output_below_a_file_is_one_line(tmp_path):
-    import subprocess
     blocker = tmp_path / 'file'
     blocker.write_text('x')
     result = subprocess.run([sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--out',

@@ -53,6 +53,8 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
             out.mkdir(parents=True, exist_ok=True)
             plots = []
             if options.plots:
+                # matplotlib only when plotting: importing it at the top made
+                # 'score_bag --help' take 0.9-1.3 s instead of 0.3 s (and --no-plots runs).
                 from validation_pkg.scoring.plots import write_plots
                 plots = write_plots(evaluation.series, out, inputs.image_size,
                                     options.derivatives)
