@@ -1,4 +1,4 @@
-"""The recorder's pure logic: QoS adaptation, the queue in front of the writer, drops, failures."""
+"""The recorder's pure logic: QoS adaptation, the writer queue, drops, failures; params files."""
 from pathlib import Path
 import threading
 import time
@@ -7,14 +7,20 @@ from bag_pkg.errors import BagWriteError
 from bag_pkg.qos import INFINITE_TIME, qos_profile
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
+from common_pkg import contract
+from common_pkg.params import check_values
+from common_pkg.yaml_io import load_yaml
 import pytest
 from rclpy.duration import Duration
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 from validation_pkg.errors import RecorderError
+from validation_pkg.recording import recorder_node
 from validation_pkg.recording.recorder import (adapt_qos_to_offers, DEFAULT_TOPICS,
                                                qos_dict_from_profile, Recording)
+from validation_pkg.truth import kinematics_node
 
+CONFIG_DIR = Path(__file__).resolve().parents[1] / 'config'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 # A PoseStamped in CDR (header stamp 0, frame '', pose zero, w=0): 4 + 60 bytes.
 POSE_CDR = bytes([0, 1, 0, 0]) + bytes(8) + (1).to_bytes(4, 'little') + bytes(4) + bytes(56)
@@ -48,6 +54,18 @@ def test_rclpy_profiles_convert_to_rosbag2_dicts():
 def test_default_topics_are_the_contract_set():
     assert '/PSM1/tracker/overlay' not in DEFAULT_TOPICS
     assert len(DEFAULT_TOPICS) == len(set(DEFAULT_TOPICS)) == 10
+    assert DEFAULT_TOPICS == tuple(contract.RECORDED_TOPICS)
+
+
+@pytest.mark.parametrize('module', [recorder_node, kinematics_node],
+                         ids=['recorder_node', 'kinematics_node'])
+def test_the_shipped_params_files_are_the_spec_defaults(module):
+    path = CONFIG_DIR / f'{module.NODE_NAME}.yaml'
+    values = load_yaml(path)['/**']['ros__parameters']
+    checked, unknown = check_values(module.PARAMETERS, values)
+    assert not unknown
+    assert checked == {s.name: list(s.default) if s.is_list else s.default
+                       for s in module.PARAMETERS}
 
 
 def test_everything_submitted_is_written(tmp_path: Path):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import importlib
-import math
 from pathlib import Path
 import sys
 from typing import Callable
@@ -243,8 +242,3 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
     return ScoringInputs(k_matrix=k_matrix, image_size=image_size, truth=out['truth'],
                          estimate=out['estimate'], image_count=int(image_count),
                          warnings=warnings, truncated=truncated, bag_bytes=size)
-
-
-def finite_or_none(value: float) -> float | None:
-    """Return value, or None when it is NaN or infinite (JSON has no NaN)."""
-    return value if isinstance(value, (int, float)) and math.isfinite(value) else None
