@@ -1,6 +1,3 @@
-import os
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = 'bag_pkg'
@@ -17,11 +14,13 @@ setup(
     zip_safe=True,
     maintainer='Instrument tracking maintainers',
     maintainer_email='maintainers@example.com',
-    description='rosbag2-compatible MCAP bag reading, writing and recovery in pure Python (no rosbag2 needed).',
+    description='rosbag2-compatible MCAP bag reading, writing and recovery in pure Python '
+                '(no rosbag2 needed).',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'bench_bag = bag_pkg.bench_bag:main',
+            'recover_bag = bag_pkg.recover_cli:main',
         ],
     },
 )

@@ -3,14 +3,14 @@ recover_bag DIR: finish the bag of a recorder that was killed, so every tool can
 
 A thin command line over `bag_pkg.recovery.recover_bag`: the unfinished .mcap is repaired in
 place (every complete chunk kept, index and summary written) and metadata.yaml is written.
-Errors give one line on stderr and exit code 1.
+Errors give one line on stderr and exit code 1; Ctrl-C exits with 130.
 """
 import argparse
 import sys
 from typing import List, Optional
 
-from bag_pkg.errors import BagError
 from bag_pkg.recovery import recover_bag
+from common_pkg.cli import run_cli
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,21 +25,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """Run recover_bag; return the exit code (0 done, 1 error)."""
-    args = build_parser().parse_args(argv)
-    try:
-        report = recover_bag(args.bag)
-    except BagError as exc:
-        print(f'recover_bag: {exc}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print('recover_bag: interrupted', file=sys.stderr)
-        return 1
+def _run(args: argparse.Namespace) -> int:
+    report = recover_bag(args.bag)
     if not args.quiet:
         for line in report.lines():
             print(line)
     return 0
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run recover_bag; return the exit code (0 done, 1 error, 130 interrupted)."""
+    return run_cli(build_parser(), _run, argv, distribution='bag_pkg')
 
 
 if __name__ == '__main__':

@@ -3,9 +3,10 @@ from pathlib import Path
 import subprocess
 import sys
 
-from rosbags.rosbag2 import Reader as RosbagsReader
-
+from bag_pkg import recover_cli
 from bag_pkg.writer import BagWriter
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
 
 RECOVER = Path(sys.executable).parent / 'recover_bag'
 POSE_CDR = bytes([0, 1, 0, 0]) + bytes(8) + (1).to_bytes(4, 'little') + bytes(4) + bytes(56)
@@ -43,9 +44,22 @@ def test_errors_are_one_line_and_exit_1(tmp_path: Path):
         result = run(str(target))
         assert result.returncode == 1
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and word in lines[0] and lines[0].startswith('recover_bag: ')
+        assert len(lines) == 1 and word in lines[0]
+        assert lines[0].startswith('recover_bag: error: ')
 
 
-def test_help():
+def test_help_and_version():
     result = run('--help')
     assert result.returncode == 0 and 'metadata.yaml' in result.stdout
+    result = run('--version')
+    assert result.returncode == 0 and result.stdout.startswith('recover_bag ')
+
+
+def test_ctrl_c_exits_130(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+                          tmp_path: Path):
+    def interrupted(path: str) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recover_cli, 'recover_bag', interrupted)
+    assert recover_cli.main([str(tmp_path)]) == 130
+    assert capsys.readouterr().err.strip() == 'recover_bag: interrupted'
