@@ -9,6 +9,8 @@ import time
 from common_pkg.contract import DEFAULT_BAND_RGB
 import pytest
 from validation_pkg.pipeline.graph import NodeSpec, tracker_overrides_for_band
+from validation_pkg.pipeline.monitor import Progress
+from validation_pkg.pipeline.pipeline_cli import published_frames, Settle
 from validation_pkg.pipeline.supervisor import format_param_value, Supervisor
 
 # A stand-in node: prints, then runs until SIGINT (exit 0) or for `run_s` seconds (exit code).
@@ -189,3 +191,33 @@ def test_run_pipeline_output_below_a_file_is_one_line(tmp_path):
     assert result.returncode == 1
     assert 'Traceback' not in result.stderr
     assert 'cannot create the output folder' in result.stderr
+
+
+class _Monitor:
+    """A stand-in of PipelineMonitor with fixed progress."""
+
+    def __init__(self, diagnostics: dict[str, dict[str, str]], truths: int = 0,
+                 estimates: int = 0) -> None:
+        self._progress = Progress(1.0, estimates, truths, diagnostics)
+
+    def progress(self) -> Progress:
+        return self._progress
+
+
+def test_the_run_end_is_read_from_the_simulators_diagnostics(tmp_path: Path) -> None:
+    assert published_frames({'state': 'done', 'frames_published': '120',
+                             'frames_total': '150'}) == 120
+    # Its last status before it exited said running: the count it was to publish.
+    assert published_frames({'state': 'running', 'frames_published': '100',
+                             'frames_total': '150'}) == 150
+    assert published_frames({'state': 'done'}) is None
+    log = tmp_path / 'sim_node.log'
+    log.write_text('[INFO] published 99 frames (3.300 s sim time): done\n')
+    sim = {'sim_node: simulation': {'state': 'done', 'frames_published': '120',
+                                    'frames_total': '150'}}
+    assert Settle(_Monitor(sim), log).published() == 120
+    assert Settle(_Monitor(sim, truths=120, estimates=120), log)()
+    assert not Settle(_Monitor(sim, truths=119, estimates=120), log, quiet_s=60.0)()
+    # No diagnostics of the simulator ever arrived: the log line is the fallback.
+    assert Settle(_Monitor({}), log).published() == 99
+    assert Settle(_Monitor({}), tmp_path / 'missing.log').published() is None
