@@ -19,7 +19,6 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'bench_bag = bag_pkg.bench_bag:main',
             'recover_bag = bag_pkg.recover_cli:main',
         ],
     },

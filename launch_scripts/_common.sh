@@ -2,7 +2,7 @@
 # Sourced, not executed.
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
-PKGS=(common_pkg bag_pkg sim_pkg tracker_pkg validation_pkg)
+PKGS=(common_pkg bag_pkg sim_pkg tracker_pkg validation_pkg bench_pkg)
 export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYTHONUNBUFFERED=1

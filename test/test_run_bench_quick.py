@@ -8,16 +8,16 @@ are slow and shared).
 import json
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
-from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
-# Every figure of issue 6's table, by its name in the JSON's `figures`.
+# Every figure of the benchmark table (docs/performance.md), by its name in the JSON's `figures`.
 REQUIRED_FIGURES = [
     'tracker_median_ms', 'tracker_p95_ms', 'tracker_floor_median_ms',
     'retrack_fps', 'retrack_floor_fps',

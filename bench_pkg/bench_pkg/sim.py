@@ -1,30 +1,33 @@
 """
-Benchmark of the simulator: render-only and render+publish frames per second.
+Simulator benchmark: render-only and render+publish frames per second.
 
 Prints one line per figure (and --json FILE writes them): MuJoCo's render alone with its
-default quality (offsamples 4, shadowsize 4096, shadows on: the naive baseline), the tuned render
-alone (with and without shadows),
-physics plus render, and sim_node's full frame (physics, render, build and publish every
-topic) run as fast as it can in-process, optionally with a live reader process or a stalled
-one (a reader that never takes its messages). Performance is reported, never asserted.
+default quality (offsamples 4, shadowsize 4096, shadows on: the naive baseline), the tuned
+render alone (with and without shadows), physics plus render, and sim_node's full frame
+(physics, render, build and publish every topic) run as fast as it can in-process,
+optionally with a live reader process or a stalled one (a reader that never takes its
+messages). Performance is reported, never asserted.
 
-Run: .venv/bin/python -m sim_pkg.bench_sim [--frames N] [--quick] [--json FILE]
+Run: ``bench_sim [--frames N] [--quick] [--json FILE]``.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import time
 from typing import Any
 
-from sim_pkg.errors import SimError
+from bench_pkg.report import add_json_option, bench_main, report, require, text_table
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from sim_pkg.scenario import CameraConfig, load_scenario, Scenario
+from sim_pkg.sim_node import SimNode
 from sim_pkg.simulator import Simulator
 
-READER_SCRIPT = r'''
+READER_SCRIPT = r"""
 import sys, time, rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState, CameraInfo
@@ -47,7 +50,7 @@ try:
         rclpy.spin(node)
 except BaseException:
     pass
-'''
+"""
 
 
 def _rss_mb() -> float:
@@ -61,7 +64,8 @@ def _rss_mb() -> float:
     return float('nan')
 
 
-def _scenario(width: int, height: int) -> Scenario:
+def scenario_at_size(width: int, height: int) -> Scenario:
+    """Return the default scenario with its camera at `width` x `height`."""
     sc = load_scenario('suture')
     cam = sc.camera
     return sc.with_overrides(camera=CameraConfig(width, height, cam.fovy_deg, cam.rate_hz))
@@ -102,12 +106,6 @@ def bench_step_render(scenario: Scenario, frames: int) -> dict[str, float]:
 def bench_node(frames: int, width: int, height: int, reader: str | None,
                real_time_factor: float = 0.0) -> dict[str, float]:
     """Return sim_node's frames per second (real_time_factor 0: as fast as it can)."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    from sim_pkg.sim_node import SimNode
-
     proc = None
     if reader is not None:
         proc = subprocess.Popen([sys.executable, '-c', READER_SCRIPT, reader],
@@ -155,7 +153,7 @@ def bench_node(frames: int, width: int, height: int, reader: str | None,
 def run_benchmark(frames: int = 150, width: int = 640, height: int = 480,
                   readers: bool = True) -> dict[str, Any]:
     """Run every figure and return them as a dict (what --json writes)."""
-    sc = _scenario(width, height)
+    sc = scenario_at_size(width, height)
     results: dict[str, Any] = {'width': width, 'height': height, 'frames': frames,
                                'mujoco_gl': os.environ.get('MUJOCO_GL', '')}
     steps = [
@@ -179,52 +177,58 @@ def run_benchmark(frames: int = 150, width: int = 640, height: int = 480,
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Print the simulator's frames per second (render only, render + publish)."""
-    parser = argparse.ArgumentParser(description='Benchmark the simulator (frames per second).')
+def format_table(res: dict[str, Any]) -> str:
+    """Return the figures as a table: frames/s and ms/frame of each, the node's breakdown."""
+    rows = []
+    for key, value in res.items():
+        if not isinstance(value, dict):
+            continue
+        note = ''
+        if 'render_ms_mean' in value:
+            note = (f'(render {value["render_ms_mean"]:.1f} ms, publish '
+                    f'{value["publish_ms_mean"]:.1f} ms, RSS after 30 frames '
+                    f'{value["rss_mb_start"]:.0f} MB, at the end {value["rss_mb_end"]:.0f} MB)')
+        rows.append((key, f'{value["fps"]:.1f}', f'{1e3 / value["fps"]:.2f}', note))
+    head = (f'sim benchmark, {res["width"]}x{res["height"]}, {res["frames"]} frames, '
+            f'MUJOCO_GL={res["mujoco_gl"]}')
+    table = text_table(rows, ('figure', 'frames/s', 'ms/frame', ''), right={1, 2})
+    return head + '\n' + table
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_sim."""
+    parser = argparse.ArgumentParser(prog='bench_sim',
+                                     description='Benchmark the simulator (frames per second).')
     parser.add_argument('--frames', type=int, default=150, help='frames per figure')
     parser.add_argument('--width', type=int, default=640, help='image width')
     parser.add_argument('--height', type=int, default=480, help='image height')
     parser.add_argument('--quick', action='store_true', help='few frames, no reader processes')
-    parser.add_argument('--json', metavar='FILE', help='also write the figures as JSON')
+    add_json_option(parser)
     parser.add_argument('--real-time-factor', type=float, default=0.0,
                         help='cap of the --stalled-only run (1: real time; default 0: none)')
     parser.add_argument('--stalled-only', action='store_true',
                         help='only the stalled-reader run (use with many --frames to watch '
                         'memory over a long run)')
-    args = parser.parse_args(argv)
-    if args.frames < 1 or args.width < 1 or args.height < 1:
-        print('bench_sim: error: --frames, --width and --height must be >= 1', file=sys.stderr)
-        return 1
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    require(args.frames >= 1 and args.width >= 1 and args.height >= 1,
+            '--frames, --width and --height must be >= 1')
     frames = min(args.frames, 30) if args.quick else args.frames
-    try:
-        if args.stalled_only:
-            res = {'width': args.width, 'height': args.height, 'frames': frames,
-                   'mujoco_gl': os.environ.get('MUJOCO_GL', ''),
-                   'node_render_publish_stalled_reader':
-                       bench_node(frames, args.width, args.height, 'stalled',
-                                  args.real_time_factor)}
-        else:
-            res = run_benchmark(frames, args.width, args.height, readers=not args.quick)
-    except SimError as exc:
-        print(f'bench_sim: error: {exc}', file=sys.stderr)
-        return 1
-    print(f'sim benchmark, {args.width}x{args.height}, {frames} frames, '
-          f'MUJOCO_GL={res["mujoco_gl"]}')
-    print(f'{"figure":40s} {"frames/s":>9s} {"ms/frame":>9s}')
-    for key, value in res.items():
-        if isinstance(value, dict):
-            line = f'{key:40s} {value["fps"]:9.1f} {1e3 / value["fps"]:9.2f}'
-            if 'render_ms_mean' in value:
-                line += (f'   (render {value["render_ms_mean"]:.1f} ms, publish '
-                         f'{value["publish_ms_mean"]:.1f} ms, RSS after 30 frames '
-                         f'{value["rss_mb_start"]:.0f} MB, at the end '
-                         f'{value["rss_mb_end"]:.0f} MB)')
-            print(line)
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(res, f, indent=2)
-    return 0
+    if args.stalled_only:
+        res = {'width': args.width, 'height': args.height, 'frames': frames,
+               'mujoco_gl': os.environ.get('MUJOCO_GL', ''),
+               'node_render_publish_stalled_reader':
+                   bench_node(frames, args.width, args.height, 'stalled', args.real_time_factor)}
+    else:
+        res = run_benchmark(frames, args.width, args.height, readers=not args.quick)
+    return report(format_table(res), res, args.json)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the simulator's frames per second (render only, render + publish)."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

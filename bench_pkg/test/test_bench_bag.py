@@ -1,8 +1,8 @@
-"""bench_bag runs end to end on a tiny recording and reports every figure (no timing asserted)."""
+"""The bag benchmark runs end to end on a tiny recording, every figure reported (not timed)."""
 import json
 from pathlib import Path
 
-from bag_pkg.bench_bag import format_table, main, run_benchmark
+from bench_pkg.bag import format_table, main, run_benchmark
 
 
 def test_benchmark_figures_are_complete_and_consistent(tmp_path: Path):

@@ -4,9 +4,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from bench_pkg.score import main
 import pytest
-
-from validation_pkg.bench_score import main
 
 
 def test_bench_score_prints_the_table_and_writes_json(tmp_path: Path,

@@ -20,7 +20,7 @@ def test_sim_keeps_its_rate_and_memory_under_a_stalled_reader(tmp_path):
     out = tmp_path / 'stalled.json'
     frames = int(DURATION_S * 30)
     result = subprocess.run(
-        [sys.executable, '-m', 'sim_pkg.bench_sim', '--stalled-only', '--frames', str(frames),
+        [sys.executable, '-m', 'bench_pkg.sim', '--stalled-only', '--frames', str(frames),
          '--width', '320', '--height', '240', '--real-time-factor', '1', '--json', str(out)],
         env=dict(os.environ), capture_output=True, text=True, timeout=240)
     assert result.returncode == 0, result.stderr[-3000:]

@@ -1,9 +1,8 @@
-"""recorder_bench runs end to end (a short run at a low rate); figures reported, not asserted."""
+"""The recorder benchmark runs end to end (short, at a low rate); figures reported, not timed."""
 import os
 
+from bench_pkg.recorder import format_table, group_cpu_s, run_recorder_benchmark
 import pytest
-
-from validation_pkg.recorder_bench import format_table, group_cpu_s, run_recorder_benchmark
 
 pytestmark = pytest.mark.ros
 

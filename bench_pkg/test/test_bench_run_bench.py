@@ -1,9 +1,10 @@
-"""bench_cli's pure parts: figures from section results, the table, the recorder report."""
+"""run_bench's pure parts: figures from section results, the table, the recorder report."""
 import json
 import math
 
-from validation_pkg.bench_cli import (_json_safe, _RECORDED_RE, build_parser, build_rows,
-                                      extract_figures, format_table, main)
+from bench_pkg.report import json_safe
+from bench_pkg.run_bench import (_RECORDED_RE, build_parser, build_rows, extract_figures,
+                                 format_table, main)
 
 
 def test_missing_sections_give_nan_figures_and_na_cells():
@@ -13,7 +14,7 @@ def test_missing_sections_give_nan_figures_and_na_cells():
     text = format_table(rows)
     assert 'n/a' in text and 'tracker per frame' in text
     assert all(r.met is None for r in rows)
-    assert json.loads(json.dumps(_json_safe(figures)))['tracker_median_ms'] is None
+    assert json.loads(json.dumps(json_safe(figures)))['tracker_median_ms'] is None
 
 
 def test_targets_are_judged_from_the_figures():

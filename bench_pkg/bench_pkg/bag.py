@@ -1,25 +1,28 @@
 """
-bench_bag: how fast bag_pkg writes and reads a recording of 640x480 images, without ROS.
+Bag benchmark: how fast bag_pkg writes and reads a recording of 640x480 images, without ROS.
 
 Writes a synthetic recording (per camera frame: one rgb8 image of a rendered-looking scene,
 a camera info, three joint states, two truth poses, one estimate) with BagWriter, and for
 reference the same bytes with the mcap library's own Writer (one chunk stream, no lanes);
 then reads it back: the small channels only (what the scorer reads) and everything.
 Prints MB/s of message bytes written and GB/s of bag read; ``--json FILE`` writes the same.
+Run: ``bench_bag [--frames N] [--quick] [--json FILE]``.
 """
+from __future__ import annotations
+
 import argparse
-import json
 from pathlib import Path
 import shutil
 import sys
 import tempfile
 import time
-from typing import Dict, List, Optional, Tuple
-
-import numpy as np
+from typing import Dict, Iterator, List, Optional, Tuple
 
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
+from bench_pkg.report import add_json_option, bench_main, report, require, text_table
+from mcap.writer import CompressionType, Writer
+import numpy as np
 
 IMAGE = '/ECM/camera/image_raw'
 SMALL_TOPICS = {'/ECM/camera/camera_info': ('sensor_msgs/msg/CameraInfo', 300),
@@ -52,7 +55,8 @@ def synthetic_frames(count: int, width: int, height: int, seed: int = 0) -> List
     return frames
 
 
-def _messages(frames: List[bytes], period_ns: int = 33_333_333):
+def _messages(frames: List[bytes], period_ns: int = 33_333_333
+              ) -> Iterator[Tuple[str, bytes, int]]:
     """Yield (topic, data, log_time_ns) of the recording, in receive order."""
     small = {topic: bytes(size) for topic, (_, size) in SMALL_TOPICS.items()}
     for i, image in enumerate(frames):
@@ -78,7 +82,6 @@ def write_with_bag_pkg(path: Path, frames: List[bytes], compression: str) -> Tup
 
 def write_with_mcap_library(path: Path, frames: List[bytes]) -> float:
     """Write the same messages with mcap.writer.Writer (zstd, 4 MiB chunks); return seconds."""
-    from mcap.writer import CompressionType, Writer
     start = time.perf_counter()
     with open(path, 'wb') as stream:
         writer = Writer(stream, chunk_size=4 * 2**20, compression=CompressionType.ZSTD)
@@ -146,15 +149,14 @@ def format_table(results: Dict[str, float]) -> str:
         ('read everything (GB/s of bag)', f'{r["read_all_GBps_of_bag"]:.2f}',
          f'{r["read_all_chunks"]} chunks, {r["read_all_messages"]} msgs'),
     ]
-    width = max(len(name) for name, _, _ in rows)
     head = (f'bench_bag: {r["frames"]} frames {r["width"]}x{r["height"]} rgb8, '
             f'{r["message_MB"]:.0f} MB of messages, bag {r["bag_MB"]:.0f} MB '
             f'(ratio {r["compression_ratio"]:.1f})')
-    return '\n'.join([head] + [f'  {n:<{width}}  {v:>8}  {note}' for n, v, note in rows])
+    return head + '\n' + text_table(rows, right={1}, indent='  ')
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """Run bench_bag from the command line."""
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_bag."""
     parser = argparse.ArgumentParser(prog='bench_bag', description=__doc__.strip().split('\n')[0])
     parser.add_argument('--frames', type=int, default=300, help='camera frames (default 300)')
     parser.add_argument('--quick', action='store_true', help='60 frames (a smoke test)')
@@ -162,21 +164,21 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--height', type=int, default=480)
     parser.add_argument('--workdir', type=Path, default=None,
                         help='where to write the temporary bags (default: system temp)')
-    parser.add_argument('--json', type=Path, default=None, help='also write the figures here')
-    args = parser.parse_args(argv)
+    add_json_option(parser)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
     frames = 60 if args.quick else args.frames
-    if frames < 1 or args.width < 1 or args.height < 1:
-        print('bench_bag: --frames, --width and --height must be positive', file=sys.stderr)
-        return 1
-    try:
-        results = run_benchmark(frames, args.width, args.height, args.workdir)
-    except OSError as exc:
-        print(f'bench_bag: {exc}', file=sys.stderr)
-        return 1
-    print(format_table(results))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2) + '\n')
-    return 0
+    require(frames >= 1 and args.width >= 1 and args.height >= 1,
+            '--frames, --width and --height must be positive')
+    results = run_benchmark(frames, args.width, args.height, args.workdir)
+    return report(format_table(results), results, args.json)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run bench_bag from the command line; return the exit code."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

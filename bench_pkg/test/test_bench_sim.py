@@ -1,7 +1,8 @@
 """bench_sim's command line: --help works, bad sizes are one clear line and exit 1."""
-import pytest
+import json
 
-from sim_pkg.bench_sim import main
+from bench_pkg.sim import main
+import pytest
 
 
 def test_help_exits_0(capsys):
@@ -14,11 +15,10 @@ def test_help_exits_0(capsys):
 def test_bad_size_is_an_error(capsys):
     assert main(['--frames', '0']) == 1
     err = capsys.readouterr().err
-    assert err.count('\n') == 1 and 'error' in err
+    assert err.count('\n') == 1 and err.startswith('bench_sim: error: ')
 
 
 def test_quick_run_prints_every_figure_and_writes_json(tmp_path, capsys):
-    import json
     out = tmp_path / 'bench.json'
     assert main(['--quick', '--frames', '3', '--width', '160', '--height', '120',
                  '--json', str(out)]) == 0

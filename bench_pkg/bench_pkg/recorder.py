@@ -1,5 +1,5 @@
 """
-recorder_bench: recorder_node's throughput, CPU share and losses at a camera rate, over DDS.
+Recorder benchmark: recorder_node's throughput, CPU share and losses at a camera rate, over DDS.
 
 Starts recorder_node as a process, publishes 640x480 rgb8 images (sensor-data QoS, as the
 simulator does) plus a camera info, a joint state and a pose per frame (reliable) at
@@ -9,10 +9,11 @@ seconds over the wall time of the run) and MB/s, beside the floor: writing the s
 BagWriter without ROS. Every process gets the pipeline's Fast DDS profile (shared-memory
 segments big enough for an image, validation_pkg/config/fastdds_profile.xml; see
 docs/recordings.md), since over UDP fragments best-effort images are lost on a busy machine.
-Run: ``python -m validation_pkg.recorder_bench [--quick] [--json FILE]``.
+Run: ``bench_recorder [--quick] [--json FILE]``.
 """
+from __future__ import annotations
+
 import argparse
-import json
 import os
 from pathlib import Path
 import shutil
@@ -23,10 +24,28 @@ import tempfile
 import time
 from typing import Dict, List, Optional, Tuple
 
-IMAGE = '/ECM/camera/image_raw'
-INFO = '/ECM/camera/camera_info'
-JOINTS = '/PSM1/measured_js'
-POSE = '/PSM1/truth/marker_pose'
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
+from bench_pkg.bag import synthetic_frames
+from bench_pkg.report import add_json_option, bench_main, BenchError, report, require, text_table
+from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, PSM_JS_TOPIC,
+                                 TRUTH_MARKER_POSE_TOPIC)
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from sim_pkg.scenario import CameraConfig, load_scenario
+from sim_pkg.simulator import Simulator
+from validation_pkg.pipeline.graph import DDS_PROFILE_FILE
+from validation_pkg.pipeline.supervisor import resolve_share_file
+
+IMAGE = IMAGE_TOPIC
+INFO = CAMERA_INFO_TOPIC
+JOINTS = PSM_JS_TOPIC
+POSE = TRUTH_MARKER_POSE_TOPIC
 _TICKS = os.sysconf('SC_CLK_TCK')
 
 
@@ -48,17 +67,12 @@ def group_cpu_s(pgid: int) -> float:
 
 def pipeline_dds_profile() -> str:
     """Return the pipeline's Fast DDS profile file (validation_pkg/config/fastdds_profile.xml)."""
-    from validation_pkg.pipeline_graph import DDS_PROFILE_FILE
-    from validation_pkg.supervisor import resolve_share_file
     return str(resolve_share_file(DDS_PROFILE_FILE))
 
 
 def camera_pixels(count: int, width: int, height: int) -> Tuple[List[bytes], str]:
     """Return `count` rgb8 frames rendered by the simulator (else synthetic) and the source."""
     try:
-        from sim_pkg.scenario import CameraConfig, load_scenario
-        from sim_pkg.simulator import Simulator
-
         scenario = load_scenario('suture')
         cam = scenario.camera
         scenario = scenario.with_overrides(camera=CameraConfig(width, height, cam.fovy_deg,
@@ -66,9 +80,8 @@ def camera_pixels(count: int, width: int, height: int) -> Tuple[List[bytes], str
         with Simulator(scenario) as sim:
             return [sim.step().rgb.tobytes() for _ in range(count)], 'sim_pkg suture scenario'
     except Exception as exc:  # noqa: BLE001 - no GL here: synthetic frames, and say so
-        print(f'recorder_bench: simulator frames unavailable ({exc}); synthetic frames',
+        print(f'bench_recorder: simulator frames unavailable ({exc}); synthetic frames',
               file=sys.stderr)
-    from bag_pkg.bench_bag import synthetic_frames
     return ([f[-width * height * 3:] for f in synthetic_frames(count, width, height)],
             'synthetic (noisy)')
 
@@ -90,18 +103,6 @@ def run_recorder_benchmark(duration_s: float = 10.0, rate_hz: float = 30.0, widt
     :param recorder_params: extra recorder_node parameters (e.g. compression_level); the
         floor writes with the same compression level
     """
-    import numpy as np
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import qos_profile_sensor_data, QoSProfile
-    from geometry_msgs.msg import PoseStamped
-    from sensor_msgs.msg import CameraInfo, Image, JointState
-
-    from rclpy.serialization import serialize_message
-
-    from bag_pkg.reader import BagReader
-    from bag_pkg.writer import BagWriter
-
     saved_env = dict(os.environ)   # restored at the end: the settings are for this run only
     base = Path(tempfile.mkdtemp(prefix='recorder_bench_', dir=workdir))
     if large_shm:
@@ -135,14 +136,14 @@ def run_recorder_benchmark(duration_s: float = 10.0, rate_hz: float = 30.0, widt
         deadline = time.monotonic() + 30.0
         while any(p.get_subscription_count() == 0 for p in pubs.values()):
             if time.monotonic() > deadline or recorder.poll() is not None:
-                raise RuntimeError('recorder_node did not subscribe within 30 s')
+                raise BenchError('recorder_node did not subscribe within 30 s')
             executor.spin_once(timeout_sec=0.05)
         pixels = [np.frombuffer(f, np.uint8) for f in frame_bytes]
         image = Image(height=height, width=width, encoding='rgb8', step=width * 3)
         info = CameraInfo(height=height, width=width)
         joints = JointState(name=[f'j{i}' for i in range(7)], position=[0.0] * 7)
         pose = PoseStamped()
-        published = {topic: 0 for topic in pubs}
+        published = dict.fromkeys(pubs, 0)
         cpu0, wall0 = group_cpu_s(recorder.pid), time.monotonic()
         for i in range(frames):
             stamp = node.get_clock().now().to_msg()
@@ -161,7 +162,7 @@ def run_recorder_benchmark(duration_s: float = 10.0, rate_hz: float = 30.0, widt
         os.killpg(recorder.pid, signal.SIGINT)
         _, err = recorder.communicate(timeout=60)
         if recorder.returncode != 0:
-            raise RuntimeError(f'recorder_node failed: {err.strip().splitlines()[-1:]}')
+            raise BenchError(f'recorder_node failed: {err.strip().splitlines()[-1:]}')
         with BagReader(bag) as reader:
             recorded = {t: reader.topics[t].message_count if t in reader.topics else 0
                         for t in pubs}
@@ -204,24 +205,23 @@ def run_recorder_benchmark(duration_s: float = 10.0, rate_hz: float = 30.0, widt
 
 def format_table(r: Dict[str, object]) -> str:
     """Return the figures as a small table."""
-    lines = [f'recorder_bench: {r["frames"]} frames at {r["rate_hz"]:.0f} Hz, '
+    lines = [f'bench_recorder: {r["frames"]} frames at {r["rate_hz"]:.0f} Hz, '
              f'{r["width"]}x{r["height"]} rgb8 ({r["images"]}), {r["wall_s"]:.1f} s, bag '
              f'{r["bag_MB"]:.0f} MB, Fast DDS '
              + ('profile of the pipeline (large shared memory)' if r['large_shm']
-                else 'default transports'),
-             f'  recorder CPU share          {100 * r["recorder_cpu_share"]:6.1f} % of a core'
-             f'   (floor, BagWriter alone: {100 * r["floor_cpu_share_at_rate"]:.1f} %)',
-             f'  recorder throughput         {r["recorder_MBps"]:6.1f} MB/s'
-             f'       (floor writes {r["floor_write_MBps"]:.0f} MB/s)']
-    for topic, count in r['published'].items():
-        lines.append(f'  {topic:<28} published {count:>6}  recorded {r["recorded"][topic]:>6}'
-                     f'  lost {r["lost"][topic]}')
-    return '\n'.join(lines)
+                else 'default transports')]
+    rows = [('recorder CPU share', f'{100 * r["recorder_cpu_share"]:.1f} % of a core',
+             f'(floor, BagWriter alone: {100 * r["floor_cpu_share_at_rate"]:.1f} %)'),
+            ('recorder throughput', f'{r["recorder_MBps"]:.1f} MB/s',
+             f'(floor writes {r["floor_write_MBps"]:.0f} MB/s)')]
+    rows += [(topic, f'published {count}', f'recorded {r["recorded"][topic]}  lost '
+              f'{r["lost"][topic]}') for topic, count in r['published'].items()]
+    return '\n'.join(lines) + '\n' + text_table(rows, right={1}, indent='  ')
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    """Run recorder_bench from the command line."""
-    parser = argparse.ArgumentParser(prog='recorder_bench',
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_recorder."""
+    parser = argparse.ArgumentParser(prog='bench_recorder',
                                      description=__doc__.strip().split('\n')[0])
     parser.add_argument('--duration', type=float, default=10.0, help='seconds (default 10)')
     parser.add_argument('--rate', type=float, default=30.0, help='frames per second')
@@ -230,24 +230,23 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help="keep Fast DDS's default transports (images as UDP fragments)")
     parser.add_argument('--compression-level', type=int, default=None, metavar='N',
                         help="recorder_node's zstd level (default: the node's default)")
-    parser.add_argument('--json', type=Path, default=None, help='also write the figures here')
-    args = parser.parse_args(argv)
-    if args.duration <= 0 or args.rate <= 0:
-        print('recorder_bench: --duration and --rate must be positive', file=sys.stderr)
-        return 1
-    try:
-        params = ({} if args.compression_level is None
-                  else {'compression_level': args.compression_level})
-        results = run_recorder_benchmark(2.0 if args.quick else args.duration, args.rate,
-                                         large_shm=not args.default_transport,
-                                         recorder_params=params)
-    except (RuntimeError, OSError) as exc:
-        print(f'recorder_bench: {exc}', file=sys.stderr)
-        return 1
-    print(format_table(results))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2) + '\n')
-    return 0
+    add_json_option(parser)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    require(args.duration > 0 and args.rate > 0, '--duration and --rate must be positive')
+    params = ({} if args.compression_level is None
+              else {'compression_level': args.compression_level})
+    results = run_recorder_benchmark(2.0 if args.quick else args.duration, args.rate,
+                                     large_shm=not args.default_transport,
+                                     recorder_params=params)
+    return report(format_table(results), results, args.json)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run bench_recorder from the command line; return the exit code."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

@@ -17,7 +17,7 @@ when a section could not run.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 import datetime
 import json
 import math
@@ -32,6 +32,17 @@ import tempfile
 import threading
 import time
 from typing import Any, Callable
+
+from bag_pkg.reader import BagReader
+from bench_pkg import bag, live_graph, recorder, score, sim, tracker
+from bench_pkg.report import bench_main, BenchError, require, text_table, write_json
+from common_pkg.contract import (CAMERA_INFO_TOPIC, DIAGNOSTICS_TOPIC, IMAGE_TOPIC,
+                                 TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC)
+from diagnostic_msgs.msg import DiagnosticArray
+import mujoco
+from rclpy.serialization import deserialize_message
+from validation_pkg.pipeline.pipeline_cli import child_env
+from validation_pkg.scoring import score_bag, ScoreOptions
 
 PROG = 'run_bench'
 DEFAULT_OUT = Path('bench_results/bench.json')
@@ -67,24 +78,19 @@ QUICK_SIZES = Sizes(tracker_frames=40, retrack_copies=1, live_count=60, live_fla
 
 def section_tracker(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Time the tracker per frame and retrack_bag as a whole process."""
-    from tracker_pkg.bench_tracker import run_benchmark
-    return run_benchmark(sizes.tracker_frames, retrack_copies=sizes.retrack_copies)
+    return tracker.run_benchmark(sizes.tracker_frames, retrack_copies=sizes.retrack_copies)
 
 
 def section_live(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Measure image-stamp-to-pose latency of tracker_node and a bare relay, 30 Hz and flat."""
-    from dataclasses import asdict
-
-    from validation_pkg.bench_live_graph import measure_live_graph, render_frames
-
-    frames = render_frames(60, workdir / 'frames.npz')
+    frames = live_graph.render_frames(60, workdir / 'frames.npz')
     out: dict[str, Any] = {}
     for rate_hz, count, label in ((30.0, sizes.live_count, '30hz'),
                                   (0.0, sizes.live_flat_out_count, 'flat_out')):
         for consumer in ('relay', 'tracker'):
             print(f'  live graph: {consumer} at {label} ({count} frames) ...', file=sys.stderr,
                   flush=True)
-            res = measure_live_graph(frames, consumer, rate_hz, count, domain_id)
+            res = live_graph.measure_live_graph(frames, consumer, rate_hz, count, domain_id)
             out[f'{consumer}_{label}'] = {**asdict(res), 'lost': res.lost}
     return out
 
@@ -98,16 +104,11 @@ _RECORDED_RE = re.compile(r'^recorder_node:\s+(/\S+)\s+(\d+)'
 
 def last_diagnostics(bag: Path) -> dict[str, dict[str, str]]:
     """Return the last key/values of every diagnostic status name recorded in a bag."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
-
-    from bag_pkg.reader import BagReader
-
     last: dict[str, dict[str, str]] = {}
     with BagReader(bag) as reader:
-        if '/diagnostics' not in reader.topics:
+        if DIAGNOSTICS_TOPIC not in reader.topics:
             return last
-        for msg in reader.messages(['/diagnostics']):
+        for msg in reader.messages([DIAGNOSTICS_TOPIC]):
             for status in deserialize_message(msg.data, DiagnosticArray).status:
                 last[status.name] = {kv.key: kv.value for kv in status.values}
     return last
@@ -115,10 +116,8 @@ def last_diagnostics(bag: Path) -> dict[str, dict[str, str]]:
 
 def camera_rate_hz(bag: Path) -> float:
     """Return the camera rate the recorder saw (camera info receive times), in Hz."""
-    from bag_pkg.reader import BagReader
-
     with BagReader(bag) as reader:
-        t_ns = [m.log_time_ns for m in reader.messages(['/ECM/camera/camera_info'])]
+        t_ns = [m.log_time_ns for m in reader.messages([CAMERA_INFO_TOPIC])]
     if len(t_ns) < 2 or t_ns[-1] <= t_ns[0]:
         return float('nan')
     return (len(t_ns) - 1) / ((t_ns[-1] - t_ns[0]) / 1e9)
@@ -126,8 +125,6 @@ def camera_rate_hz(bag: Path) -> float:
 
 def pipeline_counts(out_dir: Path) -> dict[str, Any]:
     """Read a finished pipeline run: frames published, tracked, recorded, scored."""
-    from validation_pkg.scoring import score_bag, ScoreOptions
-
     sim_log = (out_dir / 'logs' / 'sim_node.log').read_text(errors='replace')
     published = [int(n) for n in _PUBLISHED_RE.findall(sim_log)]
     rec_log = (out_dir / 'logs' / 'recorder_node.log').read_text(errors='replace')
@@ -143,15 +140,15 @@ def pipeline_counts(out_dir: Path) -> dict[str, Any]:
     tracker = next((v for k, v in diagnostics.items() if k.startswith('tracker')), {})
     kinematics = next((v for k, v in diagnostics.items() if k.startswith('kinematics')), {})
     pub = published[-1] if published else float('nan')
-    images = recorded.get('/ECM/camera/image_raw', 0)
-    tracked = recorded.get('/PSM1/tracker/marker_pose', 0)
+    images = recorded.get(IMAGE_TOPIC, 0)
+    tracked = recorded.get(TRACKER_POSE_TOPIC, 0)
     return {
         'published': pub, 'images_recorded': images, 'tracked': tracked,
-        'truth_recorded': recorded.get('/PSM1/truth/marker_pose', 0),
+        'truth_recorded': recorded.get(TRUTH_MARKER_POSE_TOPIC, 0),
         'matched': frames['matched'], 'images_lost': pub - images, 'untracked': pub - tracked,
-        'truth_lost': pub - recorded.get('/PSM1/truth/marker_pose', 0),
-        'images_dropped_in_recorder': rec_dropped.get('/ECM/camera/image_raw', 0),
-        'images_lost_in_transport': rec_lost.get('/ECM/camera/image_raw', 0),
+        'truth_lost': pub - recorded.get(TRUTH_MARKER_POSE_TOPIC, 0),
+        'images_dropped_in_recorder': rec_dropped.get(IMAGE_TOPIC, 0),
+        'images_lost_in_transport': rec_lost.get(IMAGE_TOPIC, 0),
         'tracker_received_last_diag': float(tracker.get('received', 'nan')),
         'tracker_dropped_last_diag': float(tracker.get('dropped', 'nan')),
         'kinematics_psm_received_last_diag': float(kinematics.get('psm_received', 'nan')),
@@ -166,7 +163,7 @@ def section_pipeline(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, A
     out: dict[str, Any] = {}
     for label, rtf in (('30hz', None), ('flat_out', 0.0)):
         run_dir = workdir / label
-        cmd = [sys.executable, '-m', 'validation_pkg.pipeline_cli', '--duration',
+        cmd = [sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--duration',
                str(sizes.pipeline_duration_s), '--out', str(run_dir), '--no-score', '--quiet',
                '--domain-id', str(domain_id), '--timeout', str(sizes.section_timeout_s / 2)]
         if rtf is not None:
@@ -176,7 +173,7 @@ def section_pipeline(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, A
         proc = subprocess.run(cmd, capture_output=True, text=True,
                               timeout=sizes.section_timeout_s)
         if not (run_dir / 'run.json').exists():
-            raise RuntimeError(f'pipeline {label} failed: {proc.stderr.strip()[-500:]}')
+            raise BenchError(f'pipeline {label} failed: {proc.stderr.strip()[-500:]}')
         out[label] = {**pipeline_counts(run_dir), 'returncode': proc.returncode}
     return out
 
@@ -184,9 +181,10 @@ def section_pipeline(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, A
 def _gl_renderer() -> str:
     """Return the OpenGL renderer string MuJoCo renders with (e.g. llvmpipe)."""
     try:
-        import mujoco
         ctx = mujoco.GLContext(64, 64)
         ctx.make_current()
+        # Here, not at the top: PyOpenGL picks its platform when imported, from the
+        # PYOPENGL_PLATFORM that mujoco sets for MUJOCO_GL; only the sim section needs it.
         from OpenGL import GL
         renderer = GL.glGetString(GL.GL_RENDERER).decode()
         version = GL.glGetString(GL.GL_VERSION).decode()
@@ -198,37 +196,32 @@ def _gl_renderer() -> str:
 
 def section_sim(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Time MuJoCo's render alone and sim_node's render + publish with a live reader."""
-    from sim_pkg.bench_sim import _scenario, bench_node, bench_render
-
-    sc = _scenario(640, 480)
+    sc = sim.scenario_at_size(640, 480)
     out: dict[str, Any] = {'gl_renderer': _gl_renderer()}
     print('  sim: render only ...', file=sys.stderr, flush=True)
-    out['render_only'] = bench_render(sc, sizes.sim_frames, naive=False)
+    out['render_only'] = sim.bench_render(sc, sizes.sim_frames, naive=False)
     print('  sim: node render + publish, no reader ...', file=sys.stderr, flush=True)
-    out['node_render_publish'] = bench_node(sizes.sim_frames, 640, 480, None)
+    out['node_render_publish'] = sim.bench_node(sizes.sim_frames, 640, 480, None)
     print('  sim: node render + publish, live reader ...', file=sys.stderr, flush=True)
-    out['node_render_publish_live_reader'] = bench_node(sizes.sim_frames, 640, 480, 'live')
+    out['node_render_publish_live_reader'] = sim.bench_node(sizes.sim_frames, 640, 480, 'live')
     return out
 
 
 def section_recorder(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Run recorder_node at 30 Hz with images; loss, CPU share and MB/s beside BagWriter."""
-    from validation_pkg.recorder_bench import run_recorder_benchmark
-    return run_recorder_benchmark(sizes.recorder_duration_s, 30.0, workdir=workdir,
-                                  domain_id=domain_id)
+    return recorder.run_recorder_benchmark(sizes.recorder_duration_s, 30.0, workdir=workdir,
+                                           domain_id=domain_id)
 
 
 def section_score(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Time score_bag per GB and per 10k frames beside reading the needed channels."""
-    from validation_pkg.bench_score import run_benchmark
-    return run_benchmark(sizes.score_frames, 640, 480, repeats=1 if sizes is QUICK_SIZES
-                         else 3, workdir=workdir)
+    repeats = 1 if sizes is QUICK_SIZES else 3
+    return score.run_benchmark(sizes.score_frames, 640, 480, repeats=repeats, workdir=workdir)
 
 
 def section_bag(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     """Time bag_pkg's MCAP writer beside the mcap library's writer."""
-    from bag_pkg.bench_bag import run_benchmark
-    return run_benchmark(sizes.bag_frames, workdir=workdir)
+    return bag.run_benchmark(sizes.bag_frames, workdir=workdir)
 
 
 SECTIONS: dict[str, Callable[[Sizes, Path, int], dict[str, Any]]] = {
@@ -332,7 +325,7 @@ def _met(cond: bool, *values: float) -> bool | None:
 
 
 def build_rows(f: dict[str, float]) -> list[Row]:
-    """Return the table rows, in the order of issue 6's table."""
+    """Return the table rows, in the order of the performance targets (docs/performance.md)."""
     rows = [
         Row('tracker per frame, 640x480, 1 thread (median / p95 ms)',
             f'{_n(f["tracker_median_ms"], ".3f")} / {_n(f["tracker_p95_ms"], ".3f")}',
@@ -412,17 +405,10 @@ def build_rows(f: dict[str, float]) -> list[Row]:
 
 def format_table(rows: list[Row]) -> str:
     """Return the rows as an aligned text table."""
-    head = Row('figure', 'value', 'target', 'floor or baseline (same run)', 'ratio', None)
-    cols = ('figure', 'value', 'target', 'floor', 'ratio')
-    widths = {c: max(len(getattr(r, c)) for r in [head, *rows]) for c in cols}
-
-    def line(r: Row, met: str) -> str:
-        return '  '.join(getattr(r, c).ljust(widths[c]) for c in cols) + '  ' + met
-
-    out = [line(head, 'met'), '  '.join('-' * widths[c] for c in cols) + '  ---']
-    for r in rows:
-        out.append(line(r, {True: 'yes', False: 'NO', None: ''}[r.met]))
-    return '\n'.join(out)
+    head = ('figure', 'value', 'target', 'floor or baseline (same run)', 'ratio', 'met')
+    met = {True: 'yes', False: 'NO', None: ''}
+    return text_table([(r.figure, r.value, r.target, r.floor, r.ratio, met[r.met])
+                       for r in rows], head, rule=True)
 
 
 # --- machine and orchestration -----------------------------------------------------------
@@ -449,21 +435,11 @@ def machine_info() -> dict[str, Any]:
                 '%Y-%m-%dT%H:%M:%SZ')}
 
 
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    return x
-
-
 def run_section_child(name: str, quick: bool, domain_id: int, workdir: Path,
                       env: dict[str, str], timeout_s: float) -> tuple[dict[str, Any], str]:
     """Run one section in a child process; return (its results, error message or '')."""
     result_file = workdir / f'{name}.json'
-    cmd = [sys.executable, '-m', 'validation_pkg.bench_cli', '--section', name,
+    cmd = [sys.executable, '-m', 'bench_pkg.run_bench', '--section', name,
            '--section-json', str(result_file), '--domain-id', str(domain_id),
            '--workdir', str(workdir / name)]
     if quick:
@@ -512,8 +488,6 @@ def default_domain_id() -> int:
 
 def run_all(quick: bool, out: Path, sections: list[str], domain_id: int) -> int:
     """Run the sections, print the table, write the JSON; return the exit code."""
-    from validation_pkg.pipeline_cli import child_env
-
     sizes = QUICK_SIZES if quick else DEFAULT_SIZES
     env = child_env(domain_id)
     env['OMP_NUM_THREADS'] = env.get('OMP_NUM_THREADS', '1')
@@ -550,15 +524,12 @@ def run_all(quick: bool, out: Path, sections: list[str], domain_id: int) -> int:
            'figures': figures, 'table': [r.as_dict() for r in rows],
            'section_wall_s': wall, 'errors': errors, 'sections': results}
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(_json_safe(doc), indent=2) + '\n')
+        write_json(out, doc)
     except OSError as exc:
-        print(f'{PROG}: error: cannot write {out}: {exc}', file=sys.stderr)
-        return 1
+        raise BenchError(f'cannot write {out}: {exc.strerror or exc}') from None
     print(f'{PROG}: wrote {out}', file=sys.stderr)
     if errors:
-        print(f'{PROG}: error: sections failed: {", ".join(errors)}', file=sys.stderr)
-        return 1
+        raise BenchError(f'sections failed: {", ".join(errors)}')
     return 0
 
 
@@ -583,35 +554,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of run_bench."""
-    args = build_parser().parse_args(argv)
-    domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
-    if not 0 <= domain_id <= 232:
-        print(f'{PROG}: error: --domain-id must be in 0..232', file=sys.stderr)
+def _run_section(args: argparse.Namespace, domain_id: int) -> int:
+    """Run one section in this process (a child of run_all) and write its raw results."""
+    sizes = QUICK_SIZES if args.quick else DEFAULT_SIZES
+    workdir = args.workdir or Path(tempfile.mkdtemp(prefix='bench_section_'))
+    workdir.mkdir(parents=True, exist_ok=True)
+    try:
+        res = SECTIONS[args.section](sizes, workdir, domain_id)
+    except Exception as exc:  # noqa: BLE001 - reported as one line to the orchestrator
+        print(f'{args.section}: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
+    write_json(args.section_json, res)
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
+    require(0 <= domain_id <= 232, '--domain-id must be in 0..232')
     if args.section:
-        sizes = QUICK_SIZES if args.quick else DEFAULT_SIZES
-        workdir = args.workdir or Path(tempfile.mkdtemp(prefix='bench_section_'))
-        workdir.mkdir(parents=True, exist_ok=True)
-        try:
-            res = SECTIONS[args.section](sizes, workdir, domain_id)
-        except Exception as exc:  # noqa: BLE001 - reported as one line to the orchestrator
-            print(f'{args.section}: {type(exc).__name__}: {exc}', file=sys.stderr)
-            return 1
-        args.section_json.write_text(json.dumps(_json_safe(res), indent=2, default=str))
-        return 0
+        return _run_section(args, domain_id)
     sections = [s for s in args.only.split(',') if s] or list(SECTIONS)
     unknown = [s for s in sections if s not in SECTIONS]
-    if unknown:
-        print(f'{PROG}: error: unknown section(s) {",".join(unknown)}; known: '
-              f'{",".join(SECTIONS)}', file=sys.stderr)
-        return 1
-    try:
-        return run_all(args.quick, args.out, sections, domain_id)
-    except KeyboardInterrupt:
-        print(f'{PROG}: interrupted', file=sys.stderr)
-        return 130
+    require(not unknown, f'unknown section(s) {",".join(unknown)}; known: {",".join(SECTIONS)}')
+    return run_all(args.quick, args.out, sections, domain_id)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of run_bench; return the exit code."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

@@ -1,5 +1,5 @@
 """
-Benchmark of score_bag: time per GB of bag and per 10,000 frames, beside its floor.
+Scorer benchmark, score_bag: time per GB of bag and per 10,000 frames, beside its floor.
 
 Writes a synthetic recording with full-size images (random bytes, so zstd cannot shrink them
 and the bag's size on disk is the images' size), then times, in the same run:
@@ -10,12 +10,11 @@ and the bag's size on disk is the images' size), then times, in the same run:
 - score_bag without plots, and with plots;
 - reading every message, images included (what an index-less scorer would pay).
 
-Run: python -m validation_pkg.bench_score [--quick] [--frames N] [--json FILE]
+Run: ``bench_score [--quick] [--frames N] [--json FILE]``.
 """
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 import shutil
 import sys
@@ -23,7 +22,14 @@ import tempfile
 import time
 from typing import Any, Callable
 
-NEEDED = ['/ECM/camera/camera_info', '/PSM1/truth/marker_pose', '/PSM1/tracker/marker_pose']
+from bag_pkg.reader import BagReader
+from bench_pkg.report import add_json_option, bench_main, report, require, text_table
+from common_pkg.contract import CAMERA_INFO_TOPIC, TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC
+from validation_pkg.scoring import score_bag, ScoreOptions
+from validation_pkg.scoring.bag_input import read_scoring_inputs
+from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
+
+NEEDED = [CAMERA_INFO_TOPIC, TRUTH_MARKER_POSE_TOPIC, TRACKER_POSE_TOPIC]
 
 
 def _best_of(fn: Callable[[], Any], repeats: int) -> float:
@@ -38,11 +44,6 @@ def _best_of(fn: Callable[[], Any], repeats: int) -> float:
 def run_benchmark(frames: int, width: int, height: int, repeats: int = 3,
                   workdir: Path | None = None) -> dict[str, Any]:
     """Return the timings (seconds) and the derived rates of one benchmark run."""
-    from bag_pkg.reader import BagReader
-    from validation_pkg.scoring import ScoreOptions, score_bag
-    from validation_pkg.scoring.bag_input import read_scoring_inputs
-    from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
-
     tmp = Path(tempfile.mkdtemp(prefix='bench_score_', dir=workdir))
     try:
         bag = tmp / 'bag'
@@ -88,43 +89,49 @@ def run_benchmark(frames: int, width: int, height: int, repeats: int = 3,
 
 def format_result(r: dict[str, Any]) -> str:
     """Return the benchmark's table as text."""
-    lines = [f'score_bag benchmark: {r["frames"]} frames, images {r["image_size"][0]}x'
-             f'{r["image_size"][1]}, bag {r["bag_bytes"] / 1e9:.3f} GB on disk '
-             f'(written in {r["write_s"]:.1f} s)',
-             f'{"step":<26} {"time (s)":>9} {"GB of bag/s":>12} {"s per 10k frames":>17}']
+    rows = []
     for key, label in (('read_needed_channels', 'read needed channels'),
                        ('read_scoring_inputs', '+ deserialize'),
                        ('score_bag_no_plots', 'score_bag, no plots'),
                        ('score_bag_with_plots', 'score_bag, with plots'),
                        ('read_all_messages', 'read every message')):
-        lines.append(f'{label:<26} {r[key + "_s"]:>9.3f} {r[key + "_gb_per_s"]:>12.2f} '
-                     f'{r[key + "_s_per_10k_frames"]:>17.2f}')
-    lines.append(f'score_bag (no plots) / floor: {r["ratio_score_no_plots_to_floor"]:.1f}x; '
-                 'target: at least 1 GB/s of bag')
-    return '\n'.join(lines)
+        rows.append((label, f'{r[key + "_s"]:.3f}', f'{r[key + "_gb_per_s"]:.2f}',
+                     f'{r[key + "_s_per_10k_frames"]:.2f}'))
+    return '\n'.join([
+        f'score_bag benchmark: {r["frames"]} frames, images {r["image_size"][0]}x'
+        f'{r["image_size"][1]}, bag {r["bag_bytes"] / 1e9:.3f} GB on disk '
+        f'(written in {r["write_s"]:.1f} s)',
+        text_table(rows, ('step', 'time (s)', 'GB of bag/s', 's per 10k frames'),
+                   right={1, 2, 3}),
+        f'score_bag (no plots) / floor: {r["ratio_score_no_plots_to_floor"]:.1f}x; '
+        'target: at least 1 GB/s of bag'])
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark, print the table, optionally write JSON."""
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_score."""
     p = argparse.ArgumentParser(prog='bench_score', description=__doc__.split('\n\n')[0])
     p.add_argument('--quick', action='store_true', help='small bag, one repeat (CI smoke test)')
     p.add_argument('--frames', type=int, default=None, help='frames (default 1500; quick 200)')
     p.add_argument('--width', type=int, default=640)
     p.add_argument('--height', type=int, default=480)
-    p.add_argument('--json', metavar='FILE', help='write the results as JSON')
-    p.add_argument('--workdir', metavar='DIR', help='where the temporary bag goes')
-    args = p.parse_args(argv)
+    add_json_option(p)
+    p.add_argument('--workdir', type=Path, default=None, metavar='DIR',
+                   help='where the temporary bag goes')
+    return p
+
+
+def _run(args: argparse.Namespace) -> int:
     frames = args.frames or (200 if args.quick else 1500)
-    if frames < 10 or args.width < 1 or args.height < 1:
-        print('bench_score: error: --frames must be >= 10 and the image size positive',
-              file=sys.stderr)
-        return 1
+    require(frames >= 10 and args.width >= 1 and args.height >= 1,
+            '--frames must be >= 10 and the image size positive')
     result = run_benchmark(frames, args.width, args.height, repeats=1 if args.quick else 3,
-                           workdir=Path(args.workdir) if args.workdir else None)
-    print(format_result(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
-    return 0
+                           workdir=args.workdir)
+    return report(format_result(result), result, args.json)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark, print the table, optionally write JSON; return the exit code."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

@@ -7,28 +7,38 @@ or a bare rclpy relay as the floor) answers each image with a PoseStamped carryi
 stamp; a probe in this process measures `receive time - stamp` for every pose. Every process
 uses the wall clock (no sim time), so the latency includes DDS transport both ways.
 
-Run `python -m validation_pkg.bench_live_graph --help`; `launch_scripts/run_bench` calls
-`measure_live_graph` for its table.
+Run ``bench_live_graph --help``; `launch_scripts/run_bench` calls `measure_live_graph` for
+its table.
 """
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, dataclass
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-from dataclasses import asdict, dataclass
-from pathlib import Path
 
+from bench_pkg.report import bench_main, BenchError
+from common_pkg.contract import CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, TRACKER_POSE_TOPIC
+from common_pkg.stamps import stamp_to_ns
+from geometry_msgs.msg import PoseStamped
 import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image
+from sim_pkg.scenario import load_scenario
+from sim_pkg.simulator import Simulator
+from validation_pkg.pipeline.supervisor import resolve_executable, resolve_share_file
 
-IMAGE_TOPIC = '/ECM/camera/image_raw'
-INFO_TOPIC = '/ECM/camera/camera_info'
-POSE_TOPIC = '/PSM1/tracker/marker_pose'
+INFO_TOPIC = CAMERA_INFO_TOPIC
+POSE_TOPIC = TRACKER_POSE_TOPIC
 
 
 @dataclass
@@ -52,9 +62,6 @@ class LiveGraphResult:
 
 def render_frames(count: int, path: Path, scenario: str = 'suture') -> Path:
     """Render `count` frames of a scenario with the simulator and save them with K (npz)."""
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-
     frames = []
     with Simulator(load_scenario(scenario)) as sim:
         # Spread the frames over the trajectory so the tracker sees motion.
@@ -73,10 +80,6 @@ def render_frames(count: int, path: Path, scenario: str = 'suture') -> Path:
 
 def _camera_main(args: argparse.Namespace) -> int:
     """Publish the saved frames and their camera info, stamped with the wall clock."""
-    import rclpy
-    from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import CameraInfo, Image
-
     data = np.load(args.frames)
     frames, k = data['frames'], data['k']
     rclpy.init()
@@ -100,7 +103,7 @@ def _camera_main(args: argparse.Namespace) -> int:
                 time.sleep(min(0.002, max(0.0, target - time.monotonic())))
         stamp = node.get_clock().now().to_msg()
         info = CameraInfo()
-        info.header.stamp, info.header.frame_id = stamp, 'ECM_camera_optical'
+        info.header.stamp, info.header.frame_id = stamp, OPTICAL_FRAME
         info.width, info.height = width, height
         info.k = [float(v) for v in k.reshape(-1)]
         info.p = [float(k[0, 0]), 0.0, float(k[0, 2]), 0.0, 0.0, float(k[1, 1]),
@@ -123,12 +126,6 @@ def _camera_main(args: argparse.Namespace) -> int:
 
 def _relay_main(_args: argparse.Namespace) -> int:
     """Answer every image with a pose carrying its stamp: the floor of the live graph."""
-    import rclpy
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Image
-
     rclpy.init()
     node = rclpy.create_node('bench_relay')
     pub = node.create_publisher(PoseStamped, POSE_TOPIC,
@@ -158,12 +155,6 @@ class _Probe:
     """Receive poses and keep `now - stamp` of each, in ms."""
 
     def __init__(self) -> None:
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-        self._rclpy = rclpy
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self._node = rclpy.create_node('bench_probe', context=self._context)
@@ -184,8 +175,8 @@ class _Probe:
         except Exception:  # noqa: BLE001 - shut down under it
             pass
 
-    def _on_pose(self, msg) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+    def _on_pose(self, msg: PoseStamped) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         if stamp_ns < self._created_ns:
             self.ignored += 1  # not an answer to this run's camera (another graph's pose)
             return
@@ -201,15 +192,15 @@ class _Probe:
         return False
 
     def close(self) -> None:
+        """Stop spinning and shut the probe's context down."""
         self._executor.shutdown(timeout_sec=1.0)
         self._node.destroy_node()
-        self._rclpy.try_shutdown(context=self._context)
+        rclpy.try_shutdown(context=self._context)
 
 
 def _consumer_command(consumer: str) -> list[str]:
     if consumer == 'relay':
-        return [sys.executable, '-m', 'validation_pkg.bench_live_graph', 'relay']
-    from validation_pkg.supervisor import resolve_executable, resolve_share_file
+        return [sys.executable, '-m', 'bench_pkg.live_graph', 'relay']
     return [str(resolve_executable('tracker_pkg', 'tracker_node')), '--ros-args',
             '--params-file', str(resolve_share_file('tracker_pkg/config/tracker_node.yaml'))]
 
@@ -235,13 +226,13 @@ def measure_live_graph(frames_npz: Path, consumer: str, rate_hz: float, count: i
         # The camera starts once the consumer's image subscription is matched; the poses it
         # answers with must reach the probe from the first image on, so wait for that too.
         if not probe.wait_for_publisher(30.0):
-            raise RuntimeError(f'{consumer}: no pose publisher within 30 s')
+            raise BenchError(f'{consumer}: no pose publisher within 30 s')
         camera = subprocess.run(
-            [sys.executable, '-m', 'validation_pkg.bench_live_graph', 'camera',
+            [sys.executable, '-m', 'bench_pkg.live_graph', 'camera',
              '--frames', str(frames_npz), '--rate', str(rate_hz), '--count', str(count)],
             env=env, capture_output=True, text=True, timeout=120 + count / 5)
         if camera.returncode != 0:
-            raise RuntimeError(f'camera process failed: {camera.stderr[-2000:]}')
+            raise BenchError(f'camera process failed: {camera.stderr[-2000:]}')
         info = json.loads(camera.stdout.strip().splitlines()[-1])
     finally:
         os.killpg(consumer_proc.pid, signal.SIGINT)
@@ -261,8 +252,8 @@ def measure_live_graph(frames_npz: Path, consumer: str, rate_hz: float, count: i
                            publish_rate_hz=info['published'] / max(info['elapsed_s'], 1e-9))
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the live-graph benchmark, or one of its processes."""
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_live_graph."""
     parser = argparse.ArgumentParser(prog='bench_live_graph', description=__doc__.split('\n')[1])
     sub = parser.add_subparsers(dest='command')
     cam = sub.add_parser('camera', help='(internal) publish frames')
@@ -274,7 +265,10 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument('--rate', type=float, default=30.0, help='camera rate, 0 = flat out')
     run.add_argument('--count', type=int, default=300)
     run.add_argument('--domain-id', type=int, default=77)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.command == 'camera':
         return _camera_main(args)
     if args.command == 'relay':
@@ -287,8 +281,13 @@ def main(argv: list[str] | None = None) -> int:
                                             args.domain_id)
                 print(json.dumps({**asdict(result), 'lost': result.lost}))
         return 0
-    parser.print_help()
+    build_parser().print_help()
     return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the live-graph benchmark, or one of its processes; return the exit code."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

@@ -1,5 +1,5 @@
 """
-Benchmark of the tracker: time per frame of each method, and retrack_bag frames per second.
+Tracker benchmark: time per frame of each method, and retrack_bag frames per second.
 
 Figures, each with its floor measured in the same run (the machine is shared: compare ratios):
 
@@ -9,15 +9,14 @@ Figures, each with its floor measured in the same run (the machine is shared: co
 - retrack_bag frames per second for the whole process (a subprocess, start-up included),
   against reading and parsing the same images from the bag without tracking.
 
-Frames: rendered by the simulator (circle scenario, 640x480, consecutive frames) when sim_pkg
-can render here, otherwise synthetic frames.
+Frames: rendered by the simulator (circle scenario, 640x480, consecutive frames) when it can
+render here (GL), otherwise synthetic frames.
 
-Run: .venv/bin/python -m tracker_pkg.bench_tracker [--frames N] [--quick] [--json FILE]
+Run: ``bench_tracker [--frames N] [--quick] [--json FILE]``.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 import subprocess
@@ -26,29 +25,35 @@ import tempfile
 import time
 from typing import Any
 
+from bag_pkg.writer import BagWriter
+from bench_pkg.report import add_json_option, bench_main, BenchError, report, require, text_table
+from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
+                                 TRUTH_MARKER_POSE_TOPIC)
 import cv2
+from geometry_msgs.msg import PoseStamped
 import numpy as np
 from numpy.typing import NDArray
-
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import CameraInfo, Image
+from sim_pkg.scenario import load_scenario
+from sim_pkg.simulator import Simulator
 from tracker_pkg.core.segmentation import rgb_to_hsv, threshold_hsv
-from tracker_pkg.core.synthetic_scene import SyntheticScene, render_scene
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
+from tracker_pkg.image_conversion import fill_image_msg
 
 
 def sim_frames(n: int, width: int = 640, height: int = 480
                ) -> tuple[list[NDArray[np.uint8]], NDArray[np.float64], str]:
     """Return n consecutive frames, K and where they come from (sim, else synthetic)."""
     try:
-        from sim_pkg.scenario import load_scenario
-        from sim_pkg.simulator import Simulator
-
         scenario = load_scenario('circle')
         cam = type(scenario.camera)(**{**vars(scenario.camera), 'width': width,
                                        'height': height})
         with Simulator(scenario.with_overrides(camera=cam)) as sim:
             frames = [sim.step().rgb for _ in range(n)]
             return frames, sim.K.copy(), 'sim_pkg circle scenario'
-    except Exception as exc:  # noqa: BLE001 - no GL or no sim_pkg: fall back, say so
+    except Exception as exc:  # noqa: BLE001 - no GL here: fall back, say so
         print(f'bench_tracker: simulator frames unavailable ({exc}); synthetic frames',
               file=sys.stderr)
     k = np.array([[415.7, 0.0, (width - 1) / 2], [0.0, 415.7, (height - 1) / 2], [0, 0, 1.0]])
@@ -104,48 +109,25 @@ def bench_per_frame(frames: list[NDArray[np.uint8]], k: NDArray[np.float64],
 
 
 def _write_bag(path: Path, frames: list[NDArray[np.uint8]], k: NDArray[np.float64]) -> None:
-    from bag_pkg.writer import BagWriter
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import CameraInfo, Image
-
-    from tracker_pkg.image_conversion import fill_image_msg
-
     with BagWriter(path) as writer:
-        writer.add_topic('/ECM/camera/image_raw', 'sensor_msgs/msg/Image')
-        writer.add_topic('/ECM/camera/camera_info', 'sensor_msgs/msg/CameraInfo')
-        writer.add_topic('/PSM1/truth/marker_pose', 'geometry_msgs/msg/PoseStamped')
+        writer.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image')
+        writer.add_topic(CAMERA_INFO_TOPIC, 'sensor_msgs/msg/CameraInfo')
+        writer.add_topic(TRUTH_MARKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
         for i, f in enumerate(frames):
             t_ns = 1_000_000_000 + i * 33_333_333
             img = Image()
             fill_image_msg(img, f)
             img.header.stamp.sec, img.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-            img.header.frame_id = 'ECM_camera_optical'
+            img.header.frame_id = OPTICAL_FRAME
             info = CameraInfo()
             info.header = img.header
             info.height, info.width = f.shape[:2]
             info.k = [float(v) for v in k.ravel()]
             truth = PoseStamped()
             truth.header = img.header
-            writer.write('/ECM/camera/camera_info', serialize_message(info), t_ns)
-            writer.write('/ECM/camera/image_raw', serialize_message(img), t_ns)
-            writer.write('/PSM1/truth/marker_pose', serialize_message(truth), t_ns)
-
-
-def read_images_only(bag: Path) -> int:
-    """Read and parse every image of a bag without tracking (the retrack floor)."""
-    from bag_pkg.reader import BagReader
-
-    from tracker_pkg.cdr_messages import parse_image_cdr
-    from tracker_pkg.image_conversion import image_to_rgb
-
-    n = 0
-    with BagReader(bag) as reader:
-        for msg in reader.messages(['/ECM/camera/image_raw']):
-            img = parse_image_cdr(msg.data)
-            image_to_rgb(img.height, img.width, img.encoding, img.step, img.data)
-            n += 1
-    return n
+            writer.write(CAMERA_INFO_TOPIC, serialize_message(info), t_ns)
+            writer.write(IMAGE_TOPIC, serialize_message(img), t_ns)
+            writer.write(TRUTH_MARKER_POSE_TOPIC, serialize_message(truth), t_ns)
 
 
 def bench_retrack(frames: list[NDArray[np.uint8]], k: NDArray[np.float64],
@@ -163,14 +145,10 @@ def bench_retrack(frames: list[NDArray[np.uint8]], k: NDArray[np.float64],
                               capture_output=True, text=True, env=env)
         whole_s = time.perf_counter() - t0
         if proc.returncode != 0:
-            raise RuntimeError(f'retrack_bag failed: {proc.stderr.strip()}')
-        code = ('import sys, time; from pathlib import Path; '
-                'from tracker_pkg.bench_tracker import read_images_only; '
-                't = time.perf_counter(); n = read_images_only(Path(sys.argv[1])); '
-                'print(n, time.perf_counter() - t)')
+            raise BenchError(f'retrack_bag failed: {proc.stderr.strip()}')
         t0 = time.perf_counter()
-        base = subprocess.run([sys.executable, '-c', code, str(bag)], capture_output=True,
-                              text=True, env=env, check=True)
+        base = subprocess.run([sys.executable, '-m', 'bench_pkg.retrack_floor', str(bag)],
+                              capture_output=True, text=True, env=env, check=True)
         base_whole_s = time.perf_counter() - t0
         read_n, read_s = base.stdout.split()
         return {'frames': n, 'retrack_whole_process_s': whole_s,
@@ -193,41 +171,47 @@ def run_benchmark(n_frames: int = 300, retrack_copies: int = 2) -> dict[str, Any
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Print the tracker's per-frame times and retrack_bag's frames per second."""
+def format_table(res: dict[str, Any]) -> str:
+    """Return the per-frame times beside their floor and retrack_bag's frames per second."""
+    pf = res['per_frame']
+    rows = []
+    for name in ('floor_hsv_threshold', 'fast', 'fast_cold', 'paper'):
+        s = pf[name]
+        rows.append((name, f'{s["median_ms"]:.3f}', f'{s["p95_ms"]:.3f}',
+                     f'{s.get("ratio_to_floor", 1.0):.2f}',
+                     '<= 1.5 ms median (default)' if name == 'fast' else ''))
+    r = res['retrack']
+    return '\n'.join([
+        f'tracker benchmark: {res["frames"]} frames {res["size"]} ({res["source"]}), one thread',
+        text_table(rows, ('figure', 'median ms', 'p95 ms', 'x floor', 'target'),
+                   right={1, 2, 3}),
+        f'retrack_bag whole process: {r["retrack_fps_whole_process"]:.0f} frames/s '
+        f'({r["frames"]} frames; target >= 300)',
+        f'read images only (floor): {r["read_only_fps_whole_process"]:.0f} frames/s '
+        f'(in process {r["read_only_fps_in_process"]:.0f} frames/s)'])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_tracker."""
     parser = argparse.ArgumentParser(
+        prog='bench_tracker',
         description='Benchmark the tracker (per-frame time per method, retrack_bag fps).')
     parser.add_argument('--frames', type=int, default=300, help='frames rendered (default 300)')
     parser.add_argument('--quick', action='store_true', help='40 frames (a smoke test)')
-    parser.add_argument('--json', metavar='FILE', help='also write the figures as JSON')
-    args = parser.parse_args(argv)
-    if args.frames < 2:
-        print('bench_tracker: error: --frames must be >= 2', file=sys.stderr)
-        return 1
+    add_json_option(parser)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    require(args.frames >= 2, '--frames must be >= 2')
     n = 40 if args.quick else args.frames
-    try:
-        res = run_benchmark(n, retrack_copies=1 if args.quick else 2)
-    except (RuntimeError, OSError) as exc:
-        print(f'bench_tracker: error: {exc}', file=sys.stderr)
-        return 1
-    pf = res['per_frame']
-    print(f'tracker benchmark: {res["frames"]} frames {res["size"]} ({res["source"]}), '
-          'one thread')
-    print(f'{"figure":28s} {"median ms":>10s} {"p95 ms":>8s} {"x floor":>8s}  target')
-    for name in ('floor_hsv_threshold', 'fast', 'fast_cold', 'paper'):
-        s = pf[name]
-        ratio = f'{s["ratio_to_floor"]:8.2f}' if 'ratio_to_floor' in s else f'{"1.00":>8s}'
-        target = '<= 1.5 ms median (default)' if name == 'fast' else ''
-        print(f'{name:28s} {s["median_ms"]:10.3f} {s["p95_ms"]:8.3f} {ratio}  {target}')
-    r = res['retrack']
-    print(f'{"retrack_bag whole process":28s} {r["retrack_fps_whole_process"]:10.0f} frames/s'
-          f'  ({r["frames"]} frames; target >= 300)')
-    print(f'{"read images only (floor)":28s} {r["read_only_fps_whole_process"]:10.0f} frames/s'
-          f'  (in process {r["read_only_fps_in_process"]:.0f} frames/s)')
-    if args.json:
-        with open(args.json, 'w') as f:
-            json.dump(res, f, indent=2)
-    return 0
+    res = run_benchmark(n, retrack_copies=1 if args.quick else 2)
+    return report(format_table(res), res, args.json)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the tracker's per-frame times and retrack_bag's frames per second."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':

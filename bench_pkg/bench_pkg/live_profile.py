@@ -10,33 +10,49 @@ suture scenario, 640x480), with a ROS context but no other process:
   limit), paced at 30 Hz so that the overlay's rate limit acts as in the pipeline;
 - `recorder`: what recorder_node does per camera frame: `Recording.submit` of every topic's
   CDR bytes (the callback), and BagWriter.write of the same (the writer thread's work) at the
-  node's default zstd level, and at level 1 (the default before issue 6) for the ratio;
+  node's default zstd level, and at level 1 (the fastest) for the ratio;
 - `kinematics`: kinematics_node's callback per PSM joint state (deserialize, FK, publish);
 - `sim_node`: sim_node's frame (physics, render, build and publish every topic).
 
 For each target: milliseconds per frame and the top functions by own time (pyinstrument's
 self time, waiting in time.sleep excluded). Run:
-`python -m validation_pkg.bench_profile [--frames N] [--only a,b] [--html DIR]`.
+``bench_profile [--frames N] [--only a,b] [--html DIR] [--json FILE]``.
 """
 from __future__ import annotations
 
 import argparse
 from collections import defaultdict
-import json
 from pathlib import Path
 import sys
 import tempfile
 import time
 from typing import Any, Callable
 
+from bag_pkg.writer import BagWriter
+from bench_pkg.report import add_json_option, bench_main, report, require
+from common_pkg.contract import (CAMERA_INFO_TOPIC, ECM_JS_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
+                                 PSM_JAW_JS_TOPIC, PSM_JS_TOPIC)
+from common_pkg.stamps import ns_to_stamp
+import cv2
+from pyinstrument import Profiler
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from sim_pkg.scenario import load_scenario
+from sim_pkg.sim_node import ECM_DVRK_NAMES, PSM_DVRK_NAMES, SimNode
+from sim_pkg.simulator import ECM_PREFIX, PSM_PREFIX, Simulator
+from tracker_pkg.core.tracker import Tracker, TrackerConfig
+from tracker_pkg.tracker_node import TrackerNode
+from validation_pkg.recording.recorder import Recording
+from validation_pkg.recording.recorder_node import RecorderNodeConfig
+from validation_pkg.truth.kinematics_node import KinematicsNode
+
 IDLE_FUNCTIONS = {'sleep', 'wait', '_wait_for_tstate_lock'}
 
 
 def _frames(count: int) -> tuple[list[Any], Any, list[tuple[dict, dict]]]:
     """Return `count` rendered frames (rgb), K, and their joint states (psm, ecm)."""
-    from sim_pkg.scenario import load_scenario
-    from sim_pkg.simulator import Simulator
-
     rgbs, joints = [], []
     with Simulator(load_scenario('suture')) as sim:
         for _ in range(count):
@@ -76,8 +92,6 @@ def profile(fn: Callable[[], tuple[int, float]], html: Path | None, name: str
 
     fn returns (frames done, seconds busy: its wall time less any pacing sleep).
     """
-    from pyinstrument import Profiler
-
     # once without the profiler: the true time per frame (the profiler slows Python down)
     plain_frames, plain_s = fn()
     profiler = Profiler(interval=0.001)
@@ -98,11 +112,9 @@ def profile(fn: Callable[[], tuple[int, float]], html: Path | None, name: str
 
 
 def _image_msg(rgb: Any, t_ns: int) -> Any:
-    from sensor_msgs.msg import Image
-
     img = Image()
-    img.header.stamp.sec, img.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-    img.header.frame_id = 'ECM_camera_optical'
+    img.header.stamp = ns_to_stamp(t_ns)
+    img.header.frame_id = OPTICAL_FRAME
     img.height, img.width = rgb.shape[:2]
     img.encoding, img.step = 'rgb8', rgb.shape[1] * 3
     img.data = rgb.tobytes()
@@ -110,8 +122,6 @@ def _image_msg(rgb: Any, t_ns: int) -> Any:
 
 
 def _camera_info(k: Any, width: int, height: int) -> Any:
-    from sensor_msgs.msg import CameraInfo
-
     info = CameraInfo()
     info.width, info.height = width, height
     info.k = [float(v) for v in k.reshape(-1)]
@@ -123,10 +133,8 @@ def _camera_info(k: Any, width: int, height: int) -> Any:
 
 
 def _joint_state(t_ns: int, names: list[str], prefix: str, pos: dict, vel: dict) -> Any:
-    from sensor_msgs.msg import JointState
-
     js = JointState()
-    js.header.stamp.sec, js.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    js.header.stamp = ns_to_stamp(t_ns)
     js.name = list(names)
     js.position = [float(pos[prefix + n]) for n in names]
     js.velocity = [float(vel[prefix + n]) for n in names]
@@ -139,10 +147,6 @@ PERIOD_NS = 33_333_333
 def target_tracker(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
                    ) -> dict[str, Any]:
     """Profile Tracker.track per frame."""
-    import cv2
-
-    from tracker_pkg.core.tracker import Tracker, TrackerConfig
-
     cv2.setNumThreads(1)
     tracker = Tracker(TrackerConfig(), k)
 
@@ -158,11 +162,6 @@ def target_tracker(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
 def target_tracker_node(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
                         ) -> dict[str, Any]:
     """Profile tracker_node's per-image work (deserialize, _process), paced at 30 Hz."""
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import Image
-
-    from tracker_pkg.tracker_node import TrackerNode
-
     node = TrackerNode(context=ctx)
     try:
         h, w = rgbs[0].shape[:2]
@@ -190,12 +189,6 @@ def target_tracker_node(rgbs: list, k: Any, joints: list, ctx: Any, html: Path |
 def target_recorder(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
                     ) -> dict[str, Any]:
     """Profile the recorder's callback (submit) and its writer (BagWriter.write)."""
-    from rclpy.serialization import serialize_message
-
-    from bag_pkg.writer import BagWriter
-    from validation_pkg.recorder import Recording
-    from validation_pkg.recorder_node import RecorderNodeConfig
-
     h, w = rgbs[0].shape[:2]
     psm_names = ['outer_yaw', 'outer_pitch', 'outer_insertion', 'outer_roll', 'outer_wrist_pitch',
                  'outer_wrist_yaw']
@@ -203,19 +196,19 @@ def target_recorder(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | Non
     for i, rgb in enumerate(rgbs):
         t_ns = 10**9 + i * PERIOD_NS
         info = _camera_info(k, w, h)
-        info.header.stamp.sec, info.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-        js = _joint_state(t_ns, psm_names, '', {n: 0.1 for n in psm_names},
-                          {n: 0.0 for n in psm_names})
-        per_frame.append([('/ECM/camera/image_raw', serialize_message(_image_msg(rgb, t_ns))),
-                          ('/ECM/camera/camera_info', serialize_message(info)),
-                          ('/PSM1/measured_js', serialize_message(js)),
-                          ('/ECM/measured_js', serialize_message(js)),
-                          ('/PSM1/jaw/measured_js', serialize_message(js))])
-    types = {'/ECM/camera/image_raw': 'sensor_msgs/msg/Image',
-             '/ECM/camera/camera_info': 'sensor_msgs/msg/CameraInfo',
-             '/PSM1/measured_js': 'sensor_msgs/msg/JointState',
-             '/ECM/measured_js': 'sensor_msgs/msg/JointState',
-             '/PSM1/jaw/measured_js': 'sensor_msgs/msg/JointState'}
+        info.header.stamp = ns_to_stamp(t_ns)
+        js = _joint_state(t_ns, psm_names, '', dict.fromkeys(psm_names, 0.1),
+                          dict.fromkeys(psm_names, 0.0))
+        per_frame.append([(IMAGE_TOPIC, serialize_message(_image_msg(rgb, t_ns))),
+                          (CAMERA_INFO_TOPIC, serialize_message(info)),
+                          (PSM_JS_TOPIC, serialize_message(js)),
+                          (ECM_JS_TOPIC, serialize_message(js)),
+                          (PSM_JAW_JS_TOPIC, serialize_message(js))])
+    types = {IMAGE_TOPIC: 'sensor_msgs/msg/Image',
+             CAMERA_INFO_TOPIC: 'sensor_msgs/msg/CameraInfo',
+             PSM_JS_TOPIC: 'sensor_msgs/msg/JointState',
+             ECM_JS_TOPIC: 'sensor_msgs/msg/JointState',
+             PSM_JAW_JS_TOPIC: 'sensor_msgs/msg/JointState'}
     with tempfile.TemporaryDirectory(prefix='bench_profile_') as tmp:
         rec = Recording(str(Path(tmp) / 'submit'))
         for topic, msg_type in types.items():
@@ -243,7 +236,7 @@ def target_recorder(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | Non
             writer.close()
             return 3 * len(per_frame), time.perf_counter() - t0
         out['writer'] = profile(run_write, html, 'recorder_writer')
-        level[0] = 1   # the level recorder_node had before issue 6, for the ratio
+        level[0] = 1   # zstd's fastest level, for the ratio
         out['writer_zstd_level_1'] = profile(run_write, html, 'recorder_writer_level_1')
     return out
 
@@ -251,12 +244,6 @@ def target_recorder(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | Non
 def target_kinematics(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
                       ) -> dict[str, Any]:
     """Profile kinematics_node's callback per PSM joint state."""
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import JointState
-
-    from sim_pkg.sim_node import ECM_DVRK_NAMES, ECM_PREFIX, PSM_DVRK_NAMES, PSM_PREFIX
-    from validation_pkg.kinematics_node import KinematicsNode
-
     node = KinematicsNode(context=ctx)
     try:
         pos, vel = joints[0]
@@ -281,10 +268,6 @@ def target_kinematics(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | N
 def target_sim_node(rgbs: list, k: Any, joints: list, ctx: Any, html: Path | None
                     ) -> dict[str, Any]:
     """Profile sim_node's frame: sim.step (physics and render) and _publish."""
-    from rclpy.parameter import Parameter
-
-    from sim_pkg.sim_node import SimNode
-
     node = SimNode(context=ctx, parameter_overrides=[
         Parameter('duration_s', value=60.0), Parameter('real_time_factor', value=0.0),
         Parameter('start_delay_s', value=0.0), Parameter('min_readers', value=0)])
@@ -318,8 +301,6 @@ def format_profile(name: str, r: dict[str, Any], top: int = 3) -> str:
 
 def run_profiles(frames: int, only: list[str], html: Path | None) -> dict[str, Any]:
     """Render the frames once, then run each target; return the results."""
-    import rclpy
-
     print(f'bench_profile: rendering {frames} frames ...', file=sys.stderr, flush=True)
     rgbs, k, joints = _frames(frames)
     ctx = rclpy.Context()
@@ -334,31 +315,40 @@ def run_profiles(frames: int, only: list[str], html: Path | None) -> dict[str, A
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Profile the live path's stages and print the top functions of each."""
+def format_results(results: dict[str, Any], top: int) -> str:
+    """Return every target's ms per frame and top functions as text."""
+    parts = []
+    for name, r in results.items():
+        if name == 'recorder':
+            parts += [format_profile(f'recorder {part}', rr, top) for part, rr in r.items()]
+        else:
+            parts.append(format_profile(name, r, top))
+    return '\n'.join(parts)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command line parser of bench_profile."""
     p = argparse.ArgumentParser(prog='bench_profile', description=__doc__.split('\n\n')[0])
     p.add_argument('--frames', type=int, default=90, help='frames rendered (default 90)')
     p.add_argument('--only', default='', help=f'targets, comma-separated ({",".join(TARGETS)})')
     p.add_argument('--top', type=int, default=5, help='functions shown per target')
     p.add_argument('--html', type=Path, default=None, help='write pyinstrument HTML here')
-    p.add_argument('--json', type=Path, default=None, help='write the results as JSON')
-    args = p.parse_args(argv)
+    add_json_option(p)
+    return p
+
+
+def _run(args: argparse.Namespace) -> int:
     only = [t for t in args.only.split(',') if t] or list(TARGETS)
     unknown = [t for t in only if t not in TARGETS]
-    if unknown or args.frames < 2:
-        print(f'bench_profile: error: unknown target(s) {unknown} or --frames < 2',
-              file=sys.stderr)
-        return 1
+    require(not unknown and args.frames >= 2,
+            f'unknown target(s) {unknown} or --frames < 2')
     results = run_profiles(args.frames, only, args.html)
-    for name, r in results.items():
-        if name == 'recorder':
-            for part, rr in r.items():
-                print(format_profile(f'recorder {part}', rr, args.top))
-        else:
-            print(format_profile(name, r, args.top))
-    if args.json:
-        args.json.write_text(json.dumps(results, indent=2) + '\n')
-    return 0
+    return report(format_results(results, args.top), results, args.json)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Profile the live path's stages and print the top functions of each."""
+    return bench_main(build_parser(), _run, argv)
 
 
 if __name__ == '__main__':
