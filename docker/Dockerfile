@@ -28,6 +28,7 @@ RUN python3 -c 'import numpy; print("numpy==" + numpy.__version__)' > /tmp/const
         -r /tmp/requirements-docker.txt
 
 WORKDIR /ws
+COPY common_pkg /ws/src/common_pkg
 COPY bag_pkg /ws/src/bag_pkg
 COPY sim_pkg /ws/src/sim_pkg
 COPY tracker_pkg /ws/src/tracker_pkg

@@ -5,20 +5,21 @@ Build the workspace with colcon into a temporary install space and run what `ros
 `install/setup.bash`; this test does the same without the ros2 command.
 """
 import os
+from pathlib import Path
 import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).parent / 'colcon'
 
-CLIS = {'tracker_pkg': ['retrack_bag'],
-        'validation_pkg': ['score_bag', 'calibrate_tracker', 'recover_bag', 'paper_table1']}
+PACKAGES = sorted(p.parent.name for p in ROOT.glob('*/package.xml'))
+CLIS = {'bag_pkg': ['recover_bag'], 'tracker_pkg': ['retrack_bag'],
+        'validation_pkg': ['score_bag', 'calibrate_tracker', 'paper_table1']}
 NODES = {'sim_pkg': ['sim_node'], 'tracker_pkg': ['tracker_node'],
          'validation_pkg': ['kinematics_node', 'recorder_node']}
 
@@ -28,7 +29,7 @@ def install_space(tmp_path_factory):
     base = tmp_path_factory.mktemp('colcon')
     src = base / 'src'
     src.mkdir()
-    for pkg in ('bag_pkg', 'sim_pkg', 'tracker_pkg', 'validation_pkg'):
+    for pkg in PACKAGES:
         shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns(
             '__pycache__', '*.egg-info', 'test'))
     result = subprocess.run(

@@ -4,9 +4,9 @@ Check what can be checked of docker/Dockerfile without a Docker engine.
 Its base image, that every file it copies exists, that its commands name the contract's
 executables and the launch file, and that its PyPI pins match the venv's.
 """
+from pathlib import Path
 import re
 import shlex
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCKERFILE = ROOT / 'docker' / 'Dockerfile'
@@ -43,8 +43,10 @@ def test_it_builds_with_colcon_and_runs_the_contract_commands():
     assert 'ros2 launch validation_pkg pipeline.launch.py' in text
     assert 'ros2 run validation_pkg score_bag' in text
     assert (ROOT / 'validation_pkg' / 'launch' / 'pipeline.launch.py').is_file()
-    for pkg in ('bag_pkg', 'sim_pkg', 'tracker_pkg', 'validation_pkg'):
-        assert f'COPY {pkg} /ws/src/{pkg}' in DOCKERFILE.read_text()
+    # Every package but the benchmarks is in the image.
+    for pkg in sorted(p.parent.name for p in ROOT.glob('*/package.xml')):
+        if pkg != 'bench_pkg':
+            assert f'COPY {pkg} /ws/src/{pkg}' in DOCKERFILE.read_text()
 
 
 def test_pypi_pins_match_the_venv():
@@ -56,7 +58,8 @@ def test_pypi_pins_match_the_venv():
                 name, version = line.split('==')
                 out[re.sub(r'\[.*\]', '', name).lower()] = version
         return out
-    venv, docker = pins(ROOT / 'requirements.txt'), pins(ROOT / 'docker' / 'requirements-docker.txt')
+    venv = pins(ROOT / 'requirements.txt')
+    docker = pins(ROOT / 'docker' / 'requirements-docker.txt')
     assert docker
     for name, version in docker.items():
         assert venv.get(name) == version, name

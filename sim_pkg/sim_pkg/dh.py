@@ -1,7 +1,7 @@
 """
 Modified-DH (Craig) forward kinematics of the dVRK PSM and ECM, numpy only.
 
-The tables are the dVRK's own (`../shared/dvrk_kinematics.md`): for each joint
+The tables are the dVRK's own (sawIntuitiveResearchKit's kinematic files): for each joint
 T(i-1, i) = Rx(alpha) Tx(A) Rz(theta) Tz(D), with theta = q + offset for a revolute joint and
 D = q + offset for a prismatic one. This module is the independent reference the MJCF model is
 tested against; it never reads the model.
