@@ -20,8 +20,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='paper_table1',
         description='Render the instrument at several zoom distances (ECM insertion), measure '
-                    'the band\'s contour area raw, after erosion and after dilation, beside '
-                    'the constant V-RBR area and the paper\'s Table I.')
+                    "the band's contour area raw, after erosion and after dilation, beside "
+                    "the constant V-RBR area and the paper's Table I.")
     parser.add_argument('--out', type=Path, default=Path('.'), metavar='DIR',
                         help='folder for table1.md and table1.csv (default: .)')
     parser.add_argument('--insertions', type=float, nargs='+', default=list(DEFAULT_INSERTIONS_M),
