@@ -59,6 +59,16 @@ def truth_tool_tip_pose_topic(arm: str) -> str:
     return f'/{arm}/truth/tool_tip_pose'
 
 
+def truth_marker_mask_topic(arm: str) -> str:
+    """
+    Return the visibility truth topic of an arm's band (``/PSM1/truth/marker_mask``).
+
+    mono8, the camera image's stamp and size: 255 where the band is visible, 128 where
+    something in front of it hides it, 0 elsewhere.
+    """
+    return f'/{arm}/truth/marker_mask'
+
+
 def tracker_pose_topic(arm: str) -> str:
     """Return the tracker's estimate topic of an arm (``/PSM1/tracker/marker_pose``)."""
     return f'/{arm}/tracker/marker_pose'
@@ -79,6 +89,7 @@ PSM_JAW_JS_TOPIC = jaw_measured_js_topic(PSM)
 ECM_JS_TOPIC = measured_js_topic(ECM)
 TRUTH_MARKER_POSE_TOPIC = truth_marker_pose_topic(PSM)
 TRUTH_TOOL_TIP_POSE_TOPIC = truth_tool_tip_pose_topic(PSM)
+TRUTH_MARKER_MASK_TOPIC = truth_marker_mask_topic(PSM)
 TRACKER_POSE_TOPIC = tracker_pose_topic(PSM)
 TRACKER_OVERLAY_TOPIC = tracker_overlay_topic(PSM)
 
