@@ -163,3 +163,23 @@ def test_a_non_default_band_colour_gives_the_same_tracker_window_to_both(monkeyp
     default_tracker = next(a.kwargs['parameters'][-1] for a in actions
                            if a.kwargs.get('name') == 'tracker_node')
     assert 'band_h_min' not in default_tracker
+
+
+def test_method_and_tracker_params_reach_the_tracker_from_both(monkeypatch, tmp_path: Path):
+    params = tmp_path / 'tracker.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    band_s_min: 120\n')
+    actions, _ = _run_launch_file(monkeypatch, method='paper', tracker_params=str(params))
+    launched = next(a.kwargs['parameters'][-1] for a in actions
+                    if a.kwargs.get('name') == 'tracker_node')
+    captured = []
+
+    def fake_supervisor(specs, *args, **kwargs):
+        captured.extend(specs)
+        raise _Captured('captured')
+
+    monkeypatch.setattr(pipeline_cli, 'Supervisor', fake_supervisor)
+    assert pipeline_cli.main(['--out', str(tmp_path / 'run'), '--domain-id', '0', '--quiet',
+                              '--method', 'paper', '--tracker-params', str(params)]) == 1
+    run = next(s for s in captured if s.name == 'tracker_node').overrides
+    assert launched == run
+    assert launched['method'] == 'paper' and launched['band_s_min'] == 120

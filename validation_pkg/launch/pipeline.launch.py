@@ -1,11 +1,13 @@
 """
 Start the whole pipeline on a full ROS 2 install: ros2 launch validation_pkg pipeline.launch.py.
 
-The same nodes, executables, parameter files and overrides (the tracker's hue window for the
-scenario's band colour included) as launch_scripts/run_pipeline: both are built by
-validation_pkg.pipeline.graph.pipeline_nodes. Arguments: scenario, duration (s of sim time; 0 = the
-scenario's), bag (the bag directory to create), seed (-1 = the scenario's). The launch ends
-when the simulator finishes; score the recording with `ros2 run validation_pkg score_bag BAG`.
+The same nodes, executables, parameter files and overrides (the tracker's HSV range for the
+scenario's band colour and the tracker settings included) as launch_scripts/run_pipeline: both
+are built by validation_pkg.pipeline.graph.pipeline_nodes. Arguments: scenario, duration (s of
+sim time; 0 = the scenario's), bag (the bag directory to create), seed (-1 = the scenario's),
+method (fast or paper; empty = the params' method), tracker_params (a ROS 2 params file of
+tracker_node; empty = none). The launch ends when the simulator finishes; score the recording
+with `ros2 run validation_pkg score_bag BAG`.
 """
 import os
 
@@ -18,7 +20,8 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes
+from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes,
+                                           TrackerSettings)
 
 
 def _share_file(relative):
@@ -28,11 +31,14 @@ def _share_file(relative):
 
 def _nodes(context):
     seed = int(LaunchConfiguration('seed').perform(context))
+    method = LaunchConfiguration('method').perform(context)
+    params = LaunchConfiguration('tracker_params').perform(context)
     specs = pipeline_nodes(
         scenario=LaunchConfiguration('scenario').perform(context),
         duration_s=float(LaunchConfiguration('duration').perform(context)),
         bag_dir=LaunchConfiguration('bag').perform(context),
-        seed=None if seed < 0 else seed)
+        seed=None if seed < 0 else seed,
+        tracker=TrackerSettings(method=method or None, params_file=params or None))
     actions = []
     for spec in specs:
         node = Node(package=spec.package, executable=spec.executable, name=spec.name,
@@ -57,6 +63,10 @@ def generate_launch_description():
                               description='bag directory to create'),
         DeclareLaunchArgument('seed', default_value='-1',
                               description='simulator seed; -1 = the scenario seed'),
+        DeclareLaunchArgument('method', default_value='', choices=['', 'fast', 'paper'],
+                              description="tracker method; empty = the params' method"),
+        DeclareLaunchArgument('tracker_params', default_value='',
+                              description='ROS 2 params file of tracker_node; empty = none'),
         # Shared memory large enough for camera images (see the profile's comment).
         SetEnvironmentVariable(DDS_PROFILE_ENV,
                                os.environ.get(DDS_PROFILE_ENV, _share_file(DDS_PROFILE_FILE))),

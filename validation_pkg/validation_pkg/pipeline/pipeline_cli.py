@@ -18,7 +18,8 @@ import time
 from common_pkg.cli import run_cli
 from common_pkg.contract import DEFAULT_SCENARIO
 from validation_pkg.errors import ValidationError
-from validation_pkg.pipeline.graph import DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes
+from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
+                                           pipeline_nodes, TrackerSettings)
 from validation_pkg.pipeline.monitor import PipelineMonitor, Progress
 from validation_pkg.pipeline.supervisor import resolve_share_file, RunOutcome, Supervisor
 from validation_pkg.scoring.score_cli import score_and_print
@@ -58,7 +59,34 @@ def build_parser() -> argparse.ArgumentParser:
                              'frames it missed are scored as lost')
     parser.add_argument('--no-score', action='store_true', help='record only, do not score')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
+    add_tracker_arguments(parser)
     return parser
+
+
+def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the tracker settings: method, params file, single overrides."""
+    group = parser.add_argument_group(
+        'tracker settings', "applied above the HSV range derived from the scenario's band "
+        'colour, in this order: --tracker-params, --tracker-param, --method; checked against '
+        "tracker_node's parameters before anything starts")
+    group.add_argument('--method', choices=('fast', 'paper'), default=None,
+                       help="the tracker's method (default: the params' method, fast)")
+    group.add_argument('--tracker-params', metavar='FILE', default=None,
+                       help='a ROS 2 params file of tracker_node (/**: ros__parameters:)')
+    group.add_argument('--tracker-param', action='append', default=[], metavar='NAME=VALUE',
+                       help='one tracker parameter, the value read as a YAML scalar '
+                            '(repeatable), e.g. --tracker-param band_s_min=120')
+
+
+def tracker_settings(args: argparse.Namespace) -> TrackerSettings:
+    """
+    Return the tracker settings of the parsed arguments.
+
+    :raises PipelineError: a --tracker-param that is not NAME=VALUE or names no parameter.
+    """
+    overrides = dict(parse_tracker_param(text) for text in args.tracker_param)
+    return TrackerSettings(method=args.method, params_file=args.tracker_params,
+                           overrides=overrides)
 
 
 def default_out_dir(runs_root: Path, scenario: str) -> Path:
@@ -196,7 +224,8 @@ def run(args: argparse.Namespace) -> int:
     # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
                            bag_dir=bag_dir.resolve(), seed=args.seed,
-                           real_time_factor=args.real_time_factor)
+                           real_time_factor=args.real_time_factor,
+                           tracker=tracker_settings(args))
     sup = Supervisor(specs, out_dir / 'logs', env, respawn=args.respawn)
     print(f'run_pipeline: scenario {args.scenario}, output {out_dir}, domain {domain_id}',
           file=sys.stderr)

@@ -1,9 +1,10 @@
 """
 The channels the scorer needs, read from a recording through bag_pkg's index.
 
-Only camera info, the truth marker pose and the tracker's marker pose are decompressed; the
-image count comes from the bag's index (statistics or metadata), so the time taken does not
-grow with the images in the file.
+Only camera info, the truth marker pose, the tracker's marker pose and (when recorded) the
+band's visibility mask are decompressed; the image count comes from the bag's index
+(statistics or metadata), so the time taken does not grow with the camera images in the file.
+Of each mask only its visible (255) and hidden (128) pixel counts are kept.
 """
 from __future__ import annotations
 
@@ -20,12 +21,16 @@ from common_pkg.stamps import header_ns
 import numpy as np
 from numpy.typing import NDArray
 from rclpy.serialization import deserialize_message
+from tracker_pkg.cdr_messages import parse_image_cdr
 from validation_pkg.errors import ScoringError
 
 IMAGE_TOPIC = contract.IMAGE_TOPIC
 CAMERA_INFO_TOPIC = contract.CAMERA_INFO_TOPIC
 TRUTH_TOPIC = contract.TRUTH_MARKER_POSE_TOPIC
 ESTIMATE_TOPIC = contract.TRACKER_POSE_TOPIC
+MASK_TOPIC = contract.TRUTH_MARKER_MASK_TOPIC
+MASK_VISIBLE = 255
+MASK_OCCLUDED = 128
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 
@@ -38,6 +43,36 @@ class Topics:
     camera_info: str = CAMERA_INFO_TOPIC
     truth: str = TRUTH_TOPIC
     estimate: str = ESTIMATE_TOPIC
+    mask: str = MASK_TOPIC
+
+
+@dataclass
+class MaskSeries:
+    """The visibility mask per frame: header stamps and its visible and hidden pixel counts."""
+
+    t_ns: NDArray[np.int64]
+    visible_px: NDArray[np.int64]
+    occluded_px: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+
+def mask_counts(data: bytes | memoryview) -> tuple[int, int, int]:
+    """
+    Return (stamp_ns, pixels 255, pixels 128) of a serialized mono8 mask image.
+
+    :raises ValueError: not mono8, or rows shorter than the width.
+    """
+    img = parse_image_cdr(data)
+    if img.encoding != 'mono8':
+        raise ValueError(f'mask encoding {img.encoding!r}, expected mono8')
+    if img.step < img.width or len(img.data) < img.step * img.height:
+        raise ValueError('mask rows shorter than the image width')
+    rows = np.frombuffer(img.data, dtype=np.uint8, count=img.step * img.height)
+    pixels = rows.reshape(img.height, img.step)[:, :img.width]
+    return (img.stamp_ns, int(np.count_nonzero(pixels == MASK_VISIBLE)),
+            int(np.count_nonzero(pixels == MASK_OCCLUDED)))
 
 
 @dataclass
@@ -76,6 +111,8 @@ class ScoringInputs:
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
     bag_bytes: int = 0
+    # The band's visibility truth; None when the recording has no mask topic.
+    mask: MaskSeries | None = None
 
 
 class Progress:
@@ -161,7 +198,7 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
             image_count = available[topics.camera_info].message_count
             warnings.append(f'no image topic {topics.image}: frames.images counts the '
                             f'{topics.camera_info} messages (one per camera frame)')
-        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate)
+        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate, topics.mask)
                   if t in available]
         total = sum(available[t].message_count for t in wanted)
         progress = Progress(f'score_bag: reading {path.name}', total if show_progress else 0)
@@ -171,7 +208,8 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         image_size = (0, 0)
         series: dict[str, list[tuple]] = {topics.truth: [], topics.estimate: []}
         frame_ids: dict[str, set[str]] = {topics.truth: set(), topics.estimate: set()}
-        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0}
+        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0, topics.mask: 0}
+        masks: list[tuple[int, int, int]] = []
         try:
             for msg in reader.messages(topics=wanted):
                 progress.step()
@@ -185,6 +223,9 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                                 image_size = (int(info.width), int(info.height))
                             else:
                                 bad[msg.topic] += 1
+                        continue
+                    if msg.topic == topics.mask:
+                        masks.append(mask_counts(msg.data))
                         continue
                     pose = decode_pose(msg.data)
                 except Exception:  # a corrupt CDR payload: counted, never fatal
@@ -239,6 +280,10 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                    if f.is_file())
     except OSError:
         size = 0
+    mask = None
+    if topics.mask in available:
+        a = np.asarray(masks, dtype=np.int64).reshape(-1, 3)
+        mask = MaskSeries(t_ns=a[:, 0], visible_px=a[:, 1], occluded_px=a[:, 2])
     return ScoringInputs(k_matrix=k_matrix, image_size=image_size, truth=out['truth'],
                          estimate=out['estimate'], image_count=int(image_count),
-                         warnings=warnings, truncated=truncated, bag_bytes=size)
+                         warnings=warnings, truncated=truncated, bag_bytes=size, mask=mask)

@@ -25,8 +25,12 @@ from validation_pkg.calibration.fit import (CalibrationFit, fit_paper_calibratio
                                             paper_truth_rotation_deg, QuadraticFit,
                                             read_rotation_coeffs)
 from validation_pkg.errors import CalibrationFitError, ScoringError
+from validation_pkg.scoring.association import associate, last_per_stamp
 from validation_pkg.scoring.bag_input import ScoringInputs
-from validation_pkg.scoring.matching import match_samples
+from validation_pkg.scoring.detection import (detection_scores, frame_detections, FrameDetections,
+                                              SOURCE_MASK, SOURCE_PROJECTION,
+                                              visibility_from_counts, visibility_from_projection)
+from validation_pkg.scoring.matching import match_samples, MatchedSamples
 from validation_pkg.scoring.metrics import (angle_series_for_r2, DerivativeOptions, derivatives,
                                             ErrorStats, r2_percent, segments)
 
@@ -78,6 +82,8 @@ class Evaluation:
 
     scores: dict[str, Any]
     series: MatchedSeries
+    # Per truth frame: visibility, estimate, errors (the detection block's inputs).
+    detections: FrameDetections | None = None
 
 
 def _stats(errors: NDArray[np.float64]) -> ErrorStats:
@@ -221,9 +227,46 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
     }
     scores['camera'] = {'k': [float(v) for v in k.ravel()],
                         'width': inputs.image_size[0], 'height': inputs.image_size[1]}
+    detections = _frame_detections(inputs, m, tol_ns, warnings)
+    period = np.diff(np.sort(truth.t_ns))
+    scores['detection'] = detection_scores(
+        detections, frame_period_s=float(np.median(period)) * 1e-9 if period.size else None)
     scores['truncated'] = bool(inputs.truncated)
     scores['warnings'] = warnings
-    return Evaluation(scores=scores, series=series)
+    return Evaluation(scores=scores, series=series, detections=detections)
+
+
+def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,
+                      warnings: list[str]) -> FrameDetections:
+    """
+    Return the per-frame detections over every truth frame, in stamp order.
+
+    Visibility from the mask where a frame has one (paired by stamp like the estimates),
+    else from whether the truth centre projects inside the image.
+    """
+    n = len(m.truth)
+    est_uv = np.full((n, 2), np.nan)
+    est_angle = np.full(n, np.nan)
+    est_uv[m.truth_index] = m.est_uv[m.estimate_index]
+    est_angle[m.truth_index] = m.est_angle[m.estimate_index]
+    visibility = visibility_from_projection(m.truth_uv, inputs.image_size)
+    fraction = np.full(n, np.nan)
+    source = SOURCE_PROJECTION
+    if inputs.mask is not None and len(inputs.mask):
+        keep = last_per_stamp(inputs.mask.t_ns)
+        mi, ti = associate(inputs.mask.t_ns[keep], m.truth.t_ns, tol_ns)
+        classes, frac = visibility_from_counts(inputs.mask.visible_px[keep][mi],
+                                               inputs.mask.occluded_px[keep][mi])
+        visibility[ti], fraction[ti] = classes, frac
+        source = SOURCE_MASK
+        if ti.size < n:
+            warnings.append(f'{n - ti.size} truth frames without a visibility mask: their '
+                            'visibility is from the projected truth centre')
+    elif inputs.mask is not None:
+        warnings.append('the visibility mask topic holds no readable message: visibility is '
+                        'from the projected truth centre')
+    return frame_detections(m.truth.t_ns, visibility, m.truth_uv, est_uv, m.truth_angle,
+                            est_angle, source, visible_fraction=fraction)
 
 
 def _span(t_ns: NDArray[np.int64]) -> str:

@@ -7,6 +7,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from validation_pkg.scoring.evaluate import PAPER_TABLE3
+from validation_pkg.scoring.filtered import filtered_section
+from validation_pkg.scoring.paper_preset import paper_preset_section
 
 TABLE3_ROWS = (('x', 'X position'), ('y', 'Y position'), ('angle', 'Rotation'),
                ('overall', 'Overall'))
@@ -114,6 +116,8 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
                         'gaps (runs of lost frames)'],
                        [[str(f['images']), str(f['estimates']), str(f['truth']),
                          str(f['matched']), str(f['truth_without_estimate']), str(f['gaps'])]])
+    lines += detection_section(scores.get('detection'))
+    lines += filtered_section(scores) + paper_preset_section(scores)
     lat = scores['latency']
     lines += ['', '## Latency (ms, from the recorded times)', '']
     rows = []
@@ -137,6 +141,44 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
     out = Path(path)
     out.write_text('\n'.join(lines) + '\n')
     return out
+
+
+def detection_section(det: dict[str, Any] | None) -> list[str]:
+    """Return the report's detection section (markdown lines; empty without a block)."""
+    if not det:
+        return []
+    thr, f = det['thresholds'], det['frames']
+    source = ('the visibility mask' if det['visibility_source'] == 'mask' else
+              'the projected truth centre (no mask in the recording: inside the image is '
+              'visible, outside hidden)')
+    lines = ['', '## Detection', '',
+             f'Visibility from {source}. A frame is visible when at least '
+             f'{thr["visible_fraction_min"]:.0%} of the band\'s footprint is visible, hidden '
+             'when none of it is (or the band is out of view), partial in between; an '
+             f'estimate is correct within {thr["correct_px"]:g} px of the truth centre on a '
+             f'frame that is not hidden; a flip is an angle error over {thr["flip_deg"]:g} '
+             'deg.', '']
+    r = det['reacquisition']
+    lines += _md_table(
+        ['frames (visible / partial / hidden)', 'precision (%)', 'recall (%)',
+         'false detections (hidden)', 'wrong (visible)', 'missed (visible)',
+         'longest lost run', 're-acquired after (frames, max)', 'never re-acquired', 'flips'],
+        [[f'{f["visible"]} / {f["partial"]} / {f["hidden"]}',
+          _num(det['precision_percent']), _num(det['recall_percent']),
+          str(det['false_detections_hidden']), str(det['wrong_detections_visible']),
+          str(det['missed_visible']), str(det['longest_lost_run_frames']),
+          'n/a' if r['frames_max'] is None else str(r['frames_max']), str(r['never']),
+          str(det['flips'])]])
+    lines += ['', 'Accuracy by visibility:', '']
+    rows = []
+    for name, acc in det['accuracy_by_visibility'].items():
+        a = acc['r2_percent']
+        rows.append([name, str(acc['frames']), _num(a['x']), _num(a['y']), _num(a['angle']),
+                     _num(acc['rmse']['position_px'], '.3f'),
+                     _num(acc['rmse']['angle_deg'], '.3f')])
+    lines += _md_table(['frames', 'with estimate', 'R^2 x (%)', 'R^2 y (%)', 'R^2 angle (%)',
+                        'RMSE (px)', 'RMSE (deg)'], rows)
+    return lines
 
 
 def _coeffs(values: Any) -> str:

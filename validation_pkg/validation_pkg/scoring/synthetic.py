@@ -56,6 +56,10 @@ class SyntheticSpec:
     depth_m: float = 0.12
     zero_focal_camera_info: bool = False     # K with fx = fy = 0 (an invalid camera info)
     depth_amplitude_m: float = 0.015
+    # The visibility mask per frame (a 40 x 30 mono8 image whose band footprint is 100
+    # pixels): the visible fraction of each frame, NaN for an empty footprint (the band out
+    # of view); None writes no mask topic.
+    mask_visible_fraction: Sequence[float] | None = None
 
 
 @dataclass
@@ -110,6 +114,20 @@ def make_series(spec: SyntheticSpec) -> SyntheticTruth:
     return SyntheticTruth(t_ns, xyz, rot, uv, angle, est_uv, est_angle, est_xyz, k)
 
 
+def _mask_msg(t_ns: int, visible_fraction: float) -> bytes:
+    """Return a serialized 40 x 30 mono8 mask: a footprint of 100 pixels, that fraction 255."""
+    pixels = np.zeros(40 * 30, dtype=np.uint8)
+    if math.isfinite(visible_fraction):
+        visible = int(round(100 * visible_fraction))
+        pixels[200:200 + visible] = 255
+        pixels[200 + visible:300] = 128
+    img = Image(width=40, height=30, encoding='mono8', step=40)
+    img.header.stamp = ns_to_stamp(t_ns)
+    img.header.frame_id = contract.OPTICAL_FRAME
+    img.data = pixels.tobytes()
+    return serialize_message(img)
+
+
 def write_synthetic_bag(path: str | Path, spec: SyntheticSpec = SyntheticSpec()
                         ) -> SyntheticTruth:
     """Write a bag directory with camera info, images, truth and estimate poses."""
@@ -148,7 +166,12 @@ def write_synthetic_bag(path: str | Path, spec: SyntheticSpec = SyntheticSpec()
             writer.add_topic(contract.TRUTH_MARKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
         if spec.write_estimate:
             writer.add_topic(contract.TRACKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
+        if spec.mask_visible_fraction is not None:
+            writer.add_topic(contract.TRUTH_MARKER_MASK_TOPIC, 'sensor_msgs/msg/Image')
         for i, t in enumerate(truth.t_ns.tolist()):
+            if spec.mask_visible_fraction is not None:
+                writer.write(contract.TRUTH_MARKER_MASK_TOPIC,
+                             _mask_msg(t, spec.mask_visible_fraction[i]), t + 1_000_000, t)
             if spec.image_payload_size is not None:
                 img.header.stamp = ns_to_stamp(t)
                 image_bytes = serialize_message(img)
