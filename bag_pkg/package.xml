@@ -13,8 +13,9 @@
   <exec_depend>python3-zstandard</exec_depend>
   <!-- lz4 is optional: only bags whose chunks another writer compressed with lz4 need it. -->
   <exec_depend>python3-lz4</exec_depend>
-  <!-- mcap (the Python MCAP library) has no rosdep key: it comes from PyPI, pinned in the
-       workspace's requirements.txt. -->
+  <!-- mcap (the Python MCAP library) and rosbags (its rosbag2 reader reads sqlite3 .db3
+       bags) have no rosdep key: they come from PyPI, pinned in the workspace's
+       requirements.txt and docker/requirements-docker.txt. -->
 
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -34,7 +34,7 @@ PIP_ONLY = {'mcap': 'mcap', 'rosbags': 'rosbags', 'mcap_ros2': 'mcap-ros2-suppor
             'pyinstrument': 'pyinstrument'}
 # Tools of this workspace's venv (requirements-dev.txt), not of a ROS install: allowed in
 # tests and in the benchmarks' package only.
-DEV_ONLY = {'rosbags', 'mcap_ros2', 'pyinstrument'}
+DEV_ONLY = {'mcap_ros2', 'pyinstrument'}
 DEV_PACKAGES = {'bench_pkg'}
 
 

@@ -24,3 +24,7 @@ class BagExistsError(BagWriteError):
 
 class MessageDefinitionError(BagError):
     """A message type's .msg definition or type hash cannot be found."""
+
+
+class ChunkCrcError(BagFormatError):
+    """A chunk decompresses but its CRC does not match: its payloads cannot be trusted."""

@@ -9,12 +9,13 @@ without a summary (a killed writer) are read and recovered.
 """
 from dataclasses import dataclass, field
 from io import BytesIO
+import mmap
 import os
 import struct
 from typing import BinaryIO, Dict, Iterator, List, Optional, Set, Tuple
 import zlib
 
-from bag_pkg.errors import BagFormatError
+from bag_pkg.errors import BagFormatError, ChunkCrcError
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, McapRecord, MessageIndex,
                           Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
@@ -92,7 +93,7 @@ def decompress(compression: str, data: bytes, uncompressed_size: int) -> bytes:
     """Decompress chunk records; BagFormatError on damage or an unknown compression."""
     try:
         if compression == '':
-            raw = data
+            raw = bytes(data)
         elif compression == 'zstd':
             raw = zstandard.ZstdDecompressor().decompress(
                 data, max_output_size=uncompressed_size)
@@ -101,7 +102,10 @@ def decompress(compression: str, data: bytes, uncompressed_size: int) -> bytes:
                 import lz4.frame  # optional; rosbag2 may write lz4 chunks
             except ImportError:
                 raise BagFormatError('chunk is lz4-compressed but lz4 is not installed') from None
-            raw = lz4.frame.decompress(data)
+            try:
+                raw = lz4.frame.decompress(data)
+            except RuntimeError as err:
+                raise BagFormatError(f'corrupt lz4 chunk: {err}') from None
         else:
             raise BagFormatError(f'unsupported chunk compression {compression!r}')
     except zstandard.ZstdError as err:
@@ -199,11 +203,19 @@ class ChunkInfo:
 
 
 def read_chunk_records(stream: BinaryIO, chunk: ChunkInfo) -> bytes:
-    """Read and decompress the records of one chunk."""
+    """
+    Read, decompress and CRC-check the records of one chunk.
+
+    The CRC comes from the Chunk record itself (a ChunkIndex does not hold it); 0 means the
+    writer did not compute one.
+
+    :raises ChunkCrcError: the records decompress but their CRC does not match
+    :raises BagFormatError: the chunk is cut, undecodable or its index is damaged
+    """
     # A damaged chunk index can hold any offset or size: check them against the file before
     # seeking or allocating (a size of 2^63 would not fit a seek or a read).
     file_size = stream.seek(0, os.SEEK_END)
-    if not 0 <= chunk.data_offset <= file_size:
+    if not 0 <= chunk.offset < chunk.data_offset <= file_size:
         raise BagFormatError(f'chunk data offset {chunk.data_offset} is outside the file '
                              f'({file_size} bytes): damaged index')
     if not 0 <= chunk.compressed_size <= file_size - chunk.data_offset:
@@ -211,11 +223,24 @@ def read_chunk_records(stream: BinaryIO, chunk: ChunkInfo) -> bytes:
     if chunk.uncompressed_size < 0 or chunk.uncompressed_size > MAX_UNCOMPRESSED_CHUNK:
         raise BagFormatError(f'chunk uncompressed size {chunk.uncompressed_size} is not '
                              'plausible: damaged index')
-    stream.seek(chunk.data_offset)
-    data = stream.read(chunk.compressed_size)
-    if len(data) != chunk.compressed_size:
+    stream.seek(chunk.offset)
+    head_size = chunk.data_offset - chunk.offset
+    raw = stream.read(head_size + chunk.compressed_size)
+    if len(raw) != head_size + chunk.compressed_size:
         raise BagFormatError('chunk is cut short (file truncated)')
-    return decompress(chunk.compression, data, chunk.uncompressed_size)
+    if raw[0] != OP_CHUNK or head_size < 9 + _CHUNK_FIXED.size + 12:
+        raise BagFormatError(f'no chunk record at byte {chunk.offset}: damaged index')
+    _, _, usize, crc = _CHUNK_FIXED.unpack_from(raw, 9)
+    (csize,) = struct.unpack_from('<Q', raw, head_size - 8)
+    if usize != chunk.uncompressed_size or csize != chunk.compressed_size:
+        raise BagFormatError(f'chunk at byte {chunk.offset} does not match its index')
+    chunk.uncompressed_crc = crc
+    records = decompress(chunk.compression, memoryview(raw)[head_size:],
+                         chunk.uncompressed_size)
+    if crc and zlib.crc32(records) != crc:
+        raise ChunkCrcError(f'chunk at byte {chunk.offset}: CRC mismatch (the chunk is '
+                            'damaged)')
+    return records
 
 
 @dataclass
@@ -228,6 +253,13 @@ class ScanResult:
     chunks: List[ChunkInfo] = field(default_factory=list)
     metadata: List[Tuple[int, int, Metadata]] = field(default_factory=list)  # offset, len, rec
     loose_messages: List[Tuple[int, int]] = field(default_factory=list)  # offset, length
+    # Records kept as they are by a repair: attachments and unknown (private) opcodes.
+    other_records: List[Tuple[int, int]] = field(default_factory=list)  # offset, length
+    unknown_opcodes: Set[int] = field(default_factory=set)
+    # Every whole data-section record in file order: (offset, opcode, end).
+    records: List[Tuple[int, int, int]] = field(default_factory=list)
+    # Damaged byte ranges skipped by a resynchronising walk: (start, end, why).
+    gaps: List[Tuple[int, int, str]] = field(default_factory=list)
     valid_end: int = 0            # end of the last complete data-section record
     data_end_found: bool = False
     footer_found: bool = False
@@ -241,91 +273,191 @@ def _read_exact(stream: BinaryIO, size: int) -> Optional[bytes]:
 
 
 def check_magic(stream: BinaryIO, what: str) -> None:
-    """Check the leading magic, else BagFormatError naming `what`."""
+    """Check the leading magic, else BagFormatError naming `what` (and a compressed file)."""
     stream.seek(0)
     magic = stream.read(len(MAGIC))
     if not magic:
         raise BagFormatError(f'{what} is empty (0 bytes)')
+    if magic[:4] == ZSTD_MAGIC:
+        raise BagFormatError(f'{what} is a zstd-compressed file (rosbag2 compression_mode '
+                             'file), not an MCAP file: decompress it first (zstd -d)')
+    if magic[:4] == LZ4_MAGIC:
+        raise BagFormatError(f'{what} is an lz4-compressed file (rosbag2 compression_mode '
+                             'file), not an MCAP file: decompress it first (lz4 -d)')
     if magic != MAGIC:
         raise BagFormatError(f'{what} is not an MCAP file (bad magic)')
 
 
-def scan_file(stream: BinaryIO, what: str) -> ScanResult:
+ZSTD_MAGIC = b'\x28\xb5\x2f\xfd'
+LZ4_MAGIC = b'\x04\x22\x4d\x18'
+# Opcodes a resynchronising walk may restart at (the records a writer puts in a data section).
+_RESYNC_OPCODES = (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX,
+                   OP_ATTACHMENT, OP_METADATA, OP_DATA_END)
+
+
+def _record_at(data, pos: int, size: int) -> Optional[Tuple[int, int]]:
+    """Return (opcode, end) when a structurally valid data-section record starts at pos."""
+    if pos + 9 > size:
+        return None
+    opcode, length = _RECORD_PREFIX.unpack_from(data, pos)
+    end = pos + 9 + length
+    if opcode == 0 or length > MAX_RECORD_BYTES or end > size:
+        return None
+    if opcode == OP_CHUNK:
+        if length < _CHUNK_FIXED.size + 12:
+            return None
+        comp_len = struct.unpack_from('<I', data, pos + 9 + _CHUNK_FIXED.size)[0]
+        if comp_len > 16 or pos + 9 + _CHUNK_FIXED.size + 4 + comp_len + 8 > end:
+            return None
+        (csize,) = struct.unpack_from('<Q', data, pos + 9 + _CHUNK_FIXED.size + 4 + comp_len)
+        if pos + 9 + _CHUNK_FIXED.size + 12 + comp_len + csize > end:
+            return None
+    elif opcode == OP_MESSAGE:
+        if length < 22:
+            return None
+    elif opcode in _PARSERS:
+        try:
+            parse_record(opcode, bytes(data[pos + 9:end]))
+        except BagFormatError:
+            return None
+    return opcode, end
+
+
+def _resync(data, start: int, size: int) -> Optional[int]:
+    """
+    Return the first offset after `start` where two valid records follow each other.
+
+    Two in a row (or one that ends the file) make a false start inside compressed data
+    unlikely: a random 8-byte length is almost never small enough to fit the file.
+    """
+    pos = start
+    while pos < size:
+        candidates = [i for i in (data.find(bytes((op,)), pos, size) for op in _RESYNC_OPCODES)
+                      if i >= 0]
+        if not candidates:
+            return None
+        pos = min(candidates)
+        first = _record_at(data, pos, size)
+        if first is not None and first[0] in _RESYNC_OPCODES:
+            after = first[1]
+            if after == size or (_record_at(data, after, size) is not None):
+                return pos
+        pos += 1
+    return None
+
+
+def scan_file(stream: BinaryIO, what: str, resync: bool = False) -> ScanResult:
     """
     Walk a file's data section record by record, without decompressing chunks.
 
-    Stops at DataEnd, at the footer, or at the first record that is cut or malformed (then
-    `damage` says why and `valid_end` is where the good data ends).
+    Unknown opcodes (private records, later versions of the format) are skipped, and so are
+    bytes a record holds after the fields this reader knows (the spec allows both). Stops at
+    DataEnd or the footer. At a record that is cut or malformed, stops (`damage` says why and
+    `valid_end` is where the good data ends) or, with `resync`, looks for the next valid record
+    and goes on from there (`gaps` lists what was skipped).
     """
     check_magic(stream, what)
-    size = os.fstat(stream.fileno()).st_size if hasattr(stream, 'fileno') else None
-    if size is None:
-        stream.seek(0, os.SEEK_END)
-        size = stream.tell()
+    try:
+        # A view of the file, not a copy: recordings are larger than the memory one may use.
+        data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
+    except (AttributeError, OSError, ValueError):   # not a real file (BytesIO)
+        stream.seek(0)
+        data = stream.read()
+    try:
+        return _scan(data, what, resync)
+    finally:
+        if isinstance(data, mmap.mmap):
+            data.close()
+
+
+def _scan(data, what: str, resync: bool) -> ScanResult:
+    size = len(data)
     result = ScanResult()
     pos = len(MAGIC)
     result.valid_end = pos
     last_chunk: Optional[ChunkInfo] = None
     while True:
         if pos == size:
-            result.damage = 'file ends without a summary (writer did not finish)'
+            result.damage = result.damage or 'file ends without a summary (writer did not finish)'
             break
-        stream.seek(pos)
-        prefix = _read_exact(stream, 9)
-        if prefix is None:
-            result.damage = f'record cut at byte {pos}'
-            break
-        opcode, length = _RECORD_PREFIX.unpack(prefix)
-        end = pos + 9 + length
-        result.damaged_opcode = opcode
-        if length > MAX_RECORD_BYTES or end > size or not 0x01 <= opcode <= 0x0F:
-            result.damage = (f'record cut at byte {pos} (file truncated)' if end > size
-                             else f'invalid record at byte {pos}')
-            break
-        if result.header is None and opcode != OP_HEADER:
-            raise BagFormatError(f'{what} does not start with an MCAP header')
-        if opcode == OP_CHUNK:
-            fixed = _read_exact(stream, _CHUNK_FIXED.size + 4)
-            start, stop, usize, crc, comp_len = struct.unpack('<QQQII', fixed)
-            comp = stream.read(comp_len).decode(errors='replace')
-            (csize,) = struct.unpack('<Q', stream.read(8))
-            data_offset = pos + 9 + _CHUNK_FIXED.size + 4 + comp_len + 8
-            if data_offset + csize != end:
-                result.damage = f'malformed chunk at byte {pos}'
-                break
-            last_chunk = ChunkInfo(pos, 9 + length, start, stop, comp, csize, usize, crc,
-                                   data_offset)
-            result.chunks.append(last_chunk)
+        if pos + 9 > size:
+            why = f'record cut at byte {pos}'
         else:
-            body = stream.read(length)
-            try:
-                record = parse_record(opcode, body) if opcode in _PARSERS else None
-            except BagFormatError as err:
-                result.damage = f'{err} at byte {pos}'
-                break
-            if opcode == OP_HEADER:
-                result.header = record
-            elif opcode == OP_SCHEMA:
-                result.schemas[record.id] = record
-            elif opcode == OP_CHANNEL:
-                result.channels[record.id] = record
-            elif opcode == OP_MESSAGE_INDEX and last_chunk is not None:
-                last_chunk.message_index_offsets[record.channel_id] = pos
-                last_chunk.message_counts[record.channel_id] = len(record.records)
-                last_chunk.message_index_length = end - (last_chunk.offset + last_chunk.length)
-            elif opcode == OP_METADATA:
-                result.metadata.append((pos, 9 + length, record))
+            opcode, length = _RECORD_PREFIX.unpack_from(data, pos)
+            end = pos + 9 + length
+            result.damaged_opcode = opcode
+            why = None
+            if length > MAX_RECORD_BYTES or end > size or opcode == 0:
+                why = (f'record cut at byte {pos} (file truncated)' if end > size
+                       else f'invalid record at byte {pos}')
+            elif result.header is None and opcode != OP_HEADER:
+                raise BagFormatError(f'{what} does not start with an MCAP header')
+            elif opcode == OP_CHUNK:
+                if _record_at(data, pos, size) is None:
+                    why = f'malformed chunk at byte {pos}'
+                else:
+                    start, stop, usize, crc = _CHUNK_FIXED.unpack_from(data, pos + 9)
+                    comp_len = struct.unpack_from('<I', data, pos + 9 + _CHUNK_FIXED.size)[0]
+                    comp_at = pos + 9 + _CHUNK_FIXED.size + 4
+                    comp = bytes(data[comp_at:comp_at + comp_len]).decode(errors='replace')
+                    (csize,) = struct.unpack_from('<Q', data, comp_at + comp_len)
+                    last_chunk = ChunkInfo(pos, 9 + length, start, stop, comp, csize, usize,
+                                           crc, comp_at + comp_len + 8)
+                    result.chunks.append(last_chunk)
+            elif opcode == OP_MESSAGE and length < 22:
+                why = f'malformed message at byte {pos}'
             elif opcode == OP_MESSAGE:
                 result.loose_messages.append((pos, 9 + length))
-            elif opcode == OP_DATA_END:
-                result.data_end_found = True
-                result.valid_end = end
-                break
-            elif opcode == OP_FOOTER:
-                result.footer_found = True
-                break
-            if opcode != OP_MESSAGE_INDEX:
                 last_chunk = None
+            elif opcode not in _PARSERS:
+                # Attachments are kept by a repair as they are; opcodes this reader does not
+                # know (0x80 and up are private) are skipped, as the spec asks of readers.
+                result.other_records.append((pos, 9 + length))
+                if opcode != OP_ATTACHMENT:
+                    result.unknown_opcodes.add(opcode)
+                last_chunk = None
+            else:
+                try:
+                    record = parse_record(opcode, bytes(data[pos + 9:end]))
+                except BagFormatError as err:
+                    why = f'{err} at byte {pos}'
+                else:
+                    if opcode == OP_HEADER:
+                        result.header = record
+                    elif opcode == OP_SCHEMA:
+                        result.schemas.setdefault(record.id, record)
+                    elif opcode == OP_CHANNEL:
+                        result.channels.setdefault(record.id, record)
+                    elif opcode == OP_MESSAGE_INDEX and last_chunk is not None:
+                        last_chunk.message_index_offsets[record.channel_id] = pos
+                        last_chunk.message_counts[record.channel_id] = len(record.records)
+                        last_chunk.message_index_length = end - (last_chunk.offset
+                                                                 + last_chunk.length)
+                    elif opcode == OP_METADATA:
+                        result.metadata.append((pos, 9 + length, record))
+                    elif opcode == OP_DATA_END:
+                        result.data_end_found = True
+                        result.valid_end = end
+                        result.damaged_opcode = None
+                        break
+                    elif opcode == OP_FOOTER:
+                        result.footer_found = True
+                        result.damaged_opcode = None
+                        break
+                    if opcode != OP_MESSAGE_INDEX:
+                        last_chunk = None
+        if why is not None:
+            restart = _resync(data, pos + 1, size) if resync else None
+            if restart is None:
+                result.damage = why
+                break
+            result.gaps.append((pos, restart, why))
+            result.damage = result.damage or why
+            last_chunk = None
+            result.damaged_opcode = None
+            pos = restart
+            continue
+        result.records.append((pos, opcode, end))
         result.valid_end = end
         result.damaged_opcode = None
         pos = end
@@ -370,6 +502,12 @@ def read_summary(stream: BinaryIO, footer: Footer) -> Optional[SummaryData]:
     end = stream.tell() - len(MAGIC) - _FOOTER_SIZE
     stream.seek(footer.summary_start)
     raw = stream.read(end - footer.summary_start)
+    if footer.summary_crc:
+        # The CRC covers the summary and the footer up to (not including) the CRC itself.
+        fields = struct.pack('<BQQQ', OP_FOOTER, 20, footer.summary_start,
+                             footer.summary_offset_start)
+        if zlib.crc32(fields, zlib.crc32(raw)) != footer.summary_crc:
+            raise BagFormatError('summary CRC mismatch (the summary is damaged)')
     summary = SummaryData()
     pos = 0
     while pos + 9 <= len(raw):

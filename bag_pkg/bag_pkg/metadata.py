@@ -18,6 +18,8 @@ import yaml
 
 METADATA_FILE = 'metadata.yaml'
 METADATA_VERSION = 9
+# rosbag2's storage plugins this package reads: MCAP itself, sqlite3 through rosbags.
+STORAGE_IDS = ('mcap', 'sqlite3')
 ROS_DISTRO = 'jazzy'
 
 
@@ -104,20 +106,44 @@ def read_metadata_file(path: Path) -> Dict[str, Any]:
     info = data.get('rosbag2_bagfile_information') if isinstance(data, dict) else None
     if not isinstance(info, dict):
         raise BagFormatError(f'{path} has no rosbag2_bagfile_information (not a rosbag2 bag)')
-    if info.get('storage_identifier') != 'mcap':
+    if info.get('storage_identifier') not in STORAGE_IDS:
         raise BagFormatError(
-            f'{path}: storage {info.get("storage_identifier")!r} is not supported (only mcap)')
+            f'{path}: storage {info.get("storage_identifier")!r} is not supported (only '
+            f'{" and ".join(STORAGE_IDS)})')
     files = info.get('relative_file_paths')
     if not isinstance(files, list) or not files:
         raise BagFormatError(f'{path} lists no relative_file_paths')
     return info
 
 
+def storage_files(bag_dir: Path, info: Dict[str, Any]) -> List[Path]:
+    """
+    Return the bag's files in the order metadata.yaml lists them, each checked to exist.
+
+    :raises BagFormatError: a path that is absolute or leads out of the bag folder (a bag's
+        files stay inside it: tools that repair a bag must never write elsewhere), or missing
+    """
+    root = Path(bag_dir).resolve()
+    files = []
+    for name in info['relative_file_paths']:
+        rel = Path(str(name))
+        candidate = (root / rel).resolve()
+        if rel.is_absolute() or candidate.parent != root:
+            raise BagFormatError(f'{bag_dir}: {METADATA_FILE} names {name}, which is not a '
+                                 'file of the bag folder (refused)')
+        if not candidate.is_file():
+            raise BagFormatError(f'{bag_dir}: {METADATA_FILE} names {name}, which is missing')
+        files.append(candidate)
+    return files
+
+
 def topic_records(info: Dict[str, Any]) -> List[TopicRecord]:
     """Return the topics a metadata mapping lists."""
     topics = []
     for entry in info.get('topics_with_message_count') or []:
-        meta = entry.get('topic_metadata') or {}
+        meta = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        if not isinstance(meta, dict):
+            continue
         topics.append(TopicRecord(
             name=str(meta.get('name', '')), msg_type=str(meta.get('type', '')),
             message_count=int(entry.get('message_count') or 0),

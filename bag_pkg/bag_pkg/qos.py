@@ -92,8 +92,57 @@ def dump_profiles(profiles: Sequence[QosDict]) -> str:
     return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False).rstrip('\n')
 
 
+# The rmw enum values that Humble and Iron (metadata version 8 and older) store as integers.
+_ENUMS = {
+    'history': {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'},
+    'reliability': {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
+                    4: 'best_available'},
+    'durability': {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
+                   4: 'best_available'},
+    # 2 is the deprecated manual_by_node, which rmw treats as manual_by_topic.
+    'liveliness': {0: 'system_default', 1: 'automatic', 2: 'manual_by_topic',
+                   3: 'manual_by_topic', 4: 'unknown', 5: 'best_available'},
+}
+_DEFAULTS = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable',
+             'durability': 'volatile', 'liveliness': 'automatic',
+             'avoid_ros_namespace_conventions': False}
+
+
+def _normalized(profile: QosDict) -> Optional[QosDict]:
+    """Return a profile in the version 9 form (names, every key), or None if unusable."""
+    out: QosDict = {}
+    for key in _KEYS:
+        value = profile.get(key, _DEFAULTS.get(key))
+        if key in _ENUMS:
+            if isinstance(value, int) and not isinstance(value, bool):
+                value = _ENUMS[key].get(value, 'unknown')
+            elif isinstance(value, str):
+                value = value.lower()
+            else:
+                return None
+        elif key in ('deadline', 'lifespan', 'liveliness_lease_duration'):
+            if value is None:
+                value = dict(INFINITE_TIME)
+            elif not (isinstance(value, dict) and isinstance(value.get('sec'), int)
+                      and isinstance(value.get('nsec'), int)):
+                return None
+            else:
+                value = {'sec': value['sec'], 'nsec': value['nsec']}
+        out[key] = value
+    try:
+        validate_profile(out)
+    except BagWriteError:
+        return None
+    return out
+
+
 def load_profiles(text: Any) -> List[QosDict]:
-    """Parse offered_qos_profiles from a YAML string (channel metadata, v8) or a list (v9)."""
+    """
+    Parse offered_qos_profiles from a YAML string (channel metadata, v8) or a list (v9).
+
+    Integer policies (Humble, Iron) become the names Jazzy writes, missing keys their rmw
+    defaults; a profile that is neither is left out.
+    """
     if not text:
         return []
     if isinstance(text, str):
@@ -101,4 +150,7 @@ def load_profiles(text: Any) -> List[QosDict]:
             text = loads_yaml(text, 'offered_qos_profiles')
         except YamlInputError:
             return []
-    return [p for p in text if isinstance(p, dict)] if isinstance(text, list) else []
+    if not isinstance(text, list):
+        return []
+    profiles = (_normalized(p) for p in text if isinstance(p, dict))
+    return [p for p in profiles if p is not None]
