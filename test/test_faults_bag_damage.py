@@ -1,11 +1,12 @@
 """
-Faults, issue 7: recordings damaged anywhere, not only cut at the end.
+Faults: recordings damaged anywhere, not only cut at the end.
 
 A seeded fuzz flips bytes, overwrites 8-byte fields (in the summary too, where the chunk index
 offsets and sizes live) and cuts and pads a small bag; reading it, scoring it and recovering it
 may only fail with the project's own errors (BagError, ValidationError), never anything else.
 A chunk index whose offset points far outside the file (found by this fuzz: it raised a bare
-ValueError from seek) must be a warning in score_bag, calibrate_tracker and retrack_bag.
+ValueError from seek) must be a warning in score_bag, calibrate_tracker and retrack_bag; with
+the summary's CRC intact, the CRC names the damage first and the file is read linearly.
 """
 from __future__ import annotations
 
@@ -89,9 +90,10 @@ def test_random_damage_only_ever_raises_the_projects_errors(good: Path,
     assert surprises == []
 
 
+@pytest.mark.parametrize('summary_crc', ['kept', 'zero'])
 @pytest.mark.parametrize('tool', sorted(COMMANDS))
 def test_chunk_index_pointing_outside_the_file_is_a_warning(good: Path, tmp_path: Path,
-                                                            tool: str) -> None:
+                                                            tool: str, summary_crc: str) -> None:
     data = bytearray(next(good.glob('*.mcap')).read_bytes())
     summary_start = struct.unpack('<Q', data[-28:-20])[0]     # from the footer
     with BagReader(good) as reader:
@@ -99,6 +101,9 @@ def test_chunk_index_pointing_outside_the_file_is_a_warning(good: Path, tmp_path
     pos = data.find(struct.pack('<Q', offsets[len(offsets) // 2]), summary_start)
     assert pos > 0, 'chunk index not found in the summary'
     data[pos:pos + 8] = struct.pack('<Q', 2**63 - 5)
+    if summary_crc == 'zero':   # a writer without a summary CRC: the index itself is checked
+        data[-12:-8] = bytes(4)
+    expected = 'damaged index' if summary_crc == 'zero' else 'summary CRC mismatch'
     bag = _damaged_copy(good, tmp_path / 'bag', bytes(data))
     proc = subprocess.run(COMMANDS[tool](bag, tmp_path / 'out'), env=os.environ.copy(),
                           capture_output=True, text=True, timeout=120)
@@ -106,6 +111,6 @@ def test_chunk_index_pointing_outside_the_file_is_a_warning(good: Path, tmp_path
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert all(line.startswith(f'{tool}: ') for line in lines), proc.stderr
     if proc.returncode == 0:
-        assert any('damaged index' in line for line in lines), proc.stderr
+        assert any(expected in line for line in lines), proc.stderr
     else:
         assert proc.returncode == 1 and len(lines) == 1, proc.stderr
