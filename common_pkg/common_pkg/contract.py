@@ -69,6 +69,21 @@ def truth_marker_mask_topic(arm: str) -> str:
     return f'/{arm}/truth/marker_mask'
 
 
+def measured_cp_topic(arm: str) -> str:
+    """
+    Return an arm's Cartesian pose topic as the dVRK publishes it (``/PSM1/measured_cp``).
+
+    geometry_msgs/PoseStamped: the tool tip in the arm's base frame (the PSM's remote-centre
+    frame ``PSM1_rcm`` when no base frame is configured).
+    """
+    return f'/{arm}/measured_cp'
+
+
+def setpoint_js_topic(arm: str) -> str:
+    """Return an arm's commanded joint-state topic, the dVRK's (``/PSM1/setpoint_js``)."""
+    return f'/{arm}/setpoint_js'
+
+
 def tracker_pose_topic(arm: str) -> str:
     """Return the tracker's estimate topic of an arm (``/PSM1/tracker/marker_pose``)."""
     return f'/{arm}/tracker/marker_pose'
@@ -86,6 +101,8 @@ def site_name(arm: str, site: str) -> str:
 
 PSM_JS_TOPIC = measured_js_topic(PSM)
 PSM_JAW_JS_TOPIC = jaw_measured_js_topic(PSM)
+PSM_MEASURED_CP_TOPIC = measured_cp_topic(PSM)
+PSM_SETPOINT_JS_TOPIC = setpoint_js_topic(PSM)
 ECM_JS_TOPIC = measured_js_topic(ECM)
 TRUTH_MARKER_POSE_TOPIC = truth_marker_pose_topic(PSM)
 TRUTH_TOOL_TIP_POSE_TOPIC = truth_tool_tip_pose_topic(PSM)

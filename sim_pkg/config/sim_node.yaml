@@ -18,3 +18,4 @@
     reader_timeout_s: 10.0
     linger_s: 0.5
     ack_timeout_s: 10.0
+    publish_dvrk_topics: false

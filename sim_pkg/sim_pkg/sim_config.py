@@ -63,6 +63,9 @@ PARAMETERS = (
     ParamSpec('ack_timeout_s', 10.0,
               'after the last frame, wait up to this long (wall time) for every reliable '
               'reader to acknowledge every message, then exit', 0.0, 600.0),
+    ParamSpec('publish_dvrk_topics', False,
+              "also publish the dVRK's /PSM1/measured_cp (tool tip in PSM1_rcm) and "
+              '/PSM1/setpoint_js (the commanded joints)'),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 
@@ -87,6 +90,7 @@ class SimNodeConfig:
     reader_timeout_s: float = 10.0
     linger_s: float = 0.5
     ack_timeout_s: float = 10.0
+    publish_dvrk_topics: bool = False
 
 
 def config_from_values(values: Mapping[str, Any]) -> SimNodeConfig:

@@ -3,8 +3,9 @@ sim_node: steps the MuJoCo scene, renders the ECM camera, publishes what a dVRK 
 
 Every frame (sim time advances exactly one frame period per frame) it publishes, in order,
 /clock, /PSM1/measured_js, /PSM1/jaw/measured_js, /ECM/measured_js,
-/ECM/camera/camera_info and /ECM/camera/image_raw, all with the frame's stamp. Pacing runs
-on the steady clock, so the node never waits on its own /clock.
+/ECM/camera/camera_info and /ECM/camera/image_raw, all with the frame's stamp (with
+``publish_dvrk_topics``, /PSM1/measured_cp and /PSM1/setpoint_js after the ECM's joints).
+Pacing runs on the steady clock, so the node never waits on its own /clock.
 """
 from __future__ import annotations
 
@@ -13,11 +14,13 @@ import time
 
 from builtin_interfaces.msg import Time
 from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ECM_JS_TOPIC,
-                                 IMAGE_TOPIC, OPTICAL_FRAME, PSM_JAW_JS_TOPIC, PSM_JS_TOPIC)
+                                 IMAGE_TOPIC, OPTICAL_FRAME, PSM_JAW_JS_TOPIC, PSM_JS_TOPIC,
+                                 PSM_MEASURED_CP_TOPIC, PSM_SETPOINT_JS_TOPIC)
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import ns_to_stamp
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
@@ -29,7 +32,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from sim_pkg import dh
+from sim_pkg import dh, dvrk_topics
 from sim_pkg.errors import SimError
 from sim_pkg.run_stats import Pacer, RunStats
 from sim_pkg.sim_config import config_from_values, load_config_scenario, PARAMETERS
@@ -71,6 +74,7 @@ class SimNode(Node):
         self.pub_info = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, RELIABLE_DEEP)
         self.pub_image = self.create_publisher(Image, IMAGE_TOPIC, qos_profile_sensor_data)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._dvrk_pubs = self._dvrk_publishers() if self.config.publish_dvrk_topics else None
         self._info_template = self._camera_info()
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -114,12 +118,24 @@ class SimNode(Node):
         msg.velocity = [frame.joint_velocities[prefix + n] for n in names]
         return msg
 
+    def _dvrk_publishers(self) -> tuple:
+        return (self.create_publisher(PoseStamped, PSM_MEASURED_CP_TOPIC, RELIABLE_DEEP),
+                self.create_publisher(JointState, PSM_SETPOINT_JS_TOPIC, RELIABLE_DEEP))
+
+    def _publish_dvrk(self, stamp: Time, frame: SimFrame) -> None:
+        # the dVRK's own topics (a real PSM's set): tool tip in PSM1_rcm, commanded joints
+        cp_pub, setpoint_pub = self._dvrk_pubs
+        cp_pub.publish(dvrk_topics.measured_cp(self.sim, stamp))
+        setpoint_pub.publish(dvrk_topics.setpoint_js(frame, stamp))
+
     def _publish(self, frame: SimFrame) -> None:
         stamp = ns_to_stamp(frame.t_ns)
         self.pub_clock.publish(ClockMsg(clock=stamp))
         self.pub_psm.publish(self._joint_state(stamp, frame, PSM_PREFIX, PSM_DVRK_NAMES))
         self.pub_jaw.publish(self._joint_state(stamp, frame, PSM_PREFIX, ['jaw']))
         self.pub_ecm.publish(self._joint_state(stamp, frame, ECM_PREFIX, ECM_DVRK_NAMES))
+        if self._dvrk_pubs is not None:
+            self._publish_dvrk(stamp, frame)
         info = self._info_template
         info.header.stamp = stamp
         self.pub_info.publish(info)
