@@ -18,13 +18,21 @@ import subprocess
 import sys
 
 from bag_pkg.errors import BagError
+from bag_pkg.metadata import read_metadata_file
 from bag_pkg.reader import BagReader
 from bag_pkg.recovery import recover_bag
+from bag_pkg.writer import BagWriter
+from mcap.writer import Writer
 import numpy as np
 import pytest
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as RosbagsWriter
+from rosbags.typesys import get_typestore, Stores
+from tracker_pkg.retrack import retrack_bag
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import read_scoring_inputs
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
+import yaml
 
 BIN = Path(sys.executable).parent
 COMMANDS = {
@@ -114,3 +122,116 @@ def test_chunk_index_pointing_outside_the_file_is_a_warning(good: Path, tmp_path
         assert any(expected in line for line in lines), proc.stderr
     else:
         assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+
+
+# -- the same recording in the layouts other rosbag2 versions write --------------------------
+
+HUMBLE_QOS = ('- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n'
+              '  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n'
+              '  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n'
+              '  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n'
+              '  avoid_ros_namespace_conventions: false')
+
+
+def _contents(bag: Path) -> tuple[dict, list]:
+    with BagReader(bag) as reader:
+        types = {name: t.msg_type for name, t in reader.topics.items()}
+        defs = {t: reader.message_definition(t) for t in set(types.values())}
+        msgs = [(m.topic, m.data, m.log_time_ns) for m in reader.messages()]
+    return {name: (t, defs[t]) for name, t in types.items()}, msgs
+
+
+def split_copy(good: Path, dst: Path, parts: int = 3) -> Path:
+    """Write the recording as a bag split into `parts` files (rosbag2's --max-bag-size)."""
+    topics, msgs = _contents(good)
+    dst.mkdir()
+    names = []
+    for i in range(parts):
+        part = dst.parent / f'{dst.name}_part{i}'
+        with BagWriter(part) as writer:
+            for name, (msg_type, _) in topics.items():
+                writer.add_topic(name, msg_type)
+            for topic, data, t_ns in msgs[i * len(msgs) // parts:(i + 1) * len(msgs) // parts]:
+                writer.write(topic, data, t_ns, t_ns)
+        names.append(f'{dst.name}_{i}.mcap')
+        shutil.move(str(next(part.glob('*.mcap'))), dst / names[-1])
+        shutil.rmtree(part)
+    info = read_metadata_file(good / 'metadata.yaml')
+    info['relative_file_paths'] = names
+    (dst / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}))
+    return dst
+
+
+def humble_copy(good: Path, dst: Path) -> Path:
+    """Write the recording as Humble's rosbag2 writes MCAP: metadata v8, integer QoS."""
+    topics, msgs = _contents(good)
+    dst.mkdir()
+    with open(dst / f'{dst.name}_0.mcap', 'wb') as stream:
+        writer = Writer(stream)
+        writer.start(profile='ros2', library='rosbag2 humble')
+        writer.add_metadata('rosbag2', {'serialized_metadata': 'message_count: 0\n'})
+        ids = {}
+        for name, (msg_type, definition) in topics.items():
+            schema = writer.register_schema(msg_type, 'ros2msg', definition.encode())
+            ids[name] = writer.register_channel(name, 'cdr', schema,
+                                                {'offered_qos_profiles': HUMBLE_QOS})
+        for topic, data, t_ns in msgs:
+            writer.add_message(ids[topic], t_ns, data, t_ns)
+        writer.finish()
+    counts = {t: sum(1 for m in msgs if m[0] == t) for t in topics}
+    info = {'version': 8, 'storage_identifier': 'mcap',
+            'relative_file_paths': [f'{dst.name}_0.mcap'], 'message_count': len(msgs),
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': t, 'type': ty, 'serialization_format': 'cdr',
+                                    'offered_qos_profiles': HUMBLE_QOS},
+                 'message_count': counts[t]} for t, (ty, _) in topics.items()],
+            'compression_format': '', 'compression_mode': ''}
+    (dst / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}))
+    return dst
+
+
+def db3_copy(good: Path, dst: Path) -> Path:
+    """Write the recording as a sqlite3 bag (the rosbag2 default before Iron), with rosbags."""
+    topics, msgs = _contents(good)
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with RosbagsWriter(dst, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = {t: writer.add_connection(t, ty, typestore=store)
+                 for t, (ty, _) in topics.items()}
+        for topic, data, t_ns in msgs:
+            writer.write(conns[topic], t_ns, data)
+    return dst
+
+
+LAYOUTS = {'split': split_copy, 'humble_v8': humble_copy, 'sqlite3': db3_copy}
+
+
+@pytest.mark.parametrize('layout', sorted(LAYOUTS))
+def test_other_layouts_score_and_retrack_as_the_original(good: Path, tmp_path: Path,
+                                                         layout: str) -> None:
+    bag = LAYOUTS[layout](good, tmp_path / layout)
+    want, got = read_scoring_inputs(good, show_progress=False), read_scoring_inputs(
+        bag, show_progress=False)
+    assert got.warnings == want.warnings and got.image_count == want.image_count
+    np.testing.assert_array_equal(got.k_matrix, want.k_matrix)
+    for role in ('truth', 'estimate'):
+        for name, series in vars(getattr(want, role)).items():
+            np.testing.assert_array_equal(vars(getattr(got, role))[name], series)
+    stats = {}
+    for source in (good, bag):
+        stats[source] = retrack_bag(source, tmp_path / f'retracked_{source.name}')
+    assert stats[bag].images == stats[good].images > 0
+    assert stats[bag].estimates == stats[good].estimates and not stats[bag].warnings
+
+
+def test_unknown_chunk_compression_is_named_before_what_it_causes(good: Path,
+                                                                  tmp_path: Path) -> None:
+    # A writer with a compression this reader lacks (its summary CRC left out, as the spec
+    # allows, so that the chunks are what fails).
+    data = bytearray(next(good.glob('*.mcap')).read_bytes().replace(
+        b'\x04\x00\x00\x00zstd', b'\x04\x00\x00\x00brot'))
+    data[-12:-8] = bytes(4)
+    bag = _damaged_copy(good, tmp_path / 'bag', bytes(data))
+    with pytest.raises(ValidationError) as err:
+        read_scoring_inputs(bag, show_progress=False)
+    assert str(err.value).index("unsupported chunk compression 'brot'") < str(err.value).index(
+        'no valid camera info')

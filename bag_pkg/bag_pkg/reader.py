@@ -210,6 +210,21 @@ class _McapFile:
                 counts[cid] = counts.get(cid, 0) + struct.unpack_from('<I', raw, 11)[0] // 16
         return counts
 
+    def _chunk_message_count(self, chunk: mcap_io.ChunkInfo) -> Optional[int]:
+        """Return how many messages a chunk holds by its message indexes (None: unknown)."""
+        if chunk.message_counts:
+            return sum(chunk.message_counts.values())
+        if not chunk.message_index_offsets:
+            return None
+        total = 0
+        for offset in chunk.message_index_offsets.values():
+            self._stream.seek(offset)
+            raw = self._stream.read(15)
+            if len(raw) != 15 or raw[0] != mcap_io.OP_MESSAGE_INDEX:
+                return None
+            total += struct.unpack_from('<I', raw, 11)[0] // 16
+        return total
+
     def _find_definitions_in_chunks(self) -> None:
         """Find schemas and channels that other writers put inside chunks."""
         for chunk in self._chunks:
@@ -339,7 +354,7 @@ class _McapFile:
         try:
             records = mcap_io.read_chunk_records(self._stream, chunk)
         except BagFormatError as err:
-            count = sum(chunk.message_counts.values()) if chunk.message_counts else None
+            count = self._chunk_message_count(chunk)
             lost = f'{count} messages' if count is not None else 'its messages'
             message = f'{self.file_path}: chunk at byte {chunk.offset} skipped ({lost}): {err}'
             if self.strict:

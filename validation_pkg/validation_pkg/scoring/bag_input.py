@@ -151,6 +151,14 @@ def _deserializer(msg_type: str) -> Callable[[bytes], object]:
     return lambda data: deserialize_message(data, cls)
 
 
+def _cause_first(message: str, damage: list[str]) -> str:
+    """Return the message after the damage that explains it (the real cause first)."""
+    if not damage:
+        return message
+    more = f' (and {len(damage) - 1} more)' if len(damage) > 1 else ''
+    return f'{damage[0]}{more}; then: {message}'
+
+
 def _check_topic(topics: dict, name: str, msg_type: str, role: str, path: Path) -> None:
     info = topics.get(name)
     if info is None:
@@ -187,10 +195,13 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         available = reader.topics
         if reader.message_count == 0 and not reader.truncated:
             raise ScoringError(f'{path}: the bag holds no messages')
-        _check_topic(available, topics.camera_info, CAMERA_INFO_TYPE, 'camera info', path)
-        _check_topic(available, topics.truth, POSE_TYPE, 'truth pose', path)
-        if require_estimate or topics.estimate in available:
-            _check_topic(available, topics.estimate, POSE_TYPE, 'estimate pose', path)
+        try:
+            _check_topic(available, topics.camera_info, CAMERA_INFO_TYPE, 'camera info', path)
+            _check_topic(available, topics.truth, POSE_TYPE, 'truth pose', path)
+            if require_estimate or topics.estimate in available:
+                _check_topic(available, topics.estimate, POSE_TYPE, 'estimate pose', path)
+        except ScoringError as exc:
+            raise ScoringError(_cause_first(str(exc), reader.warnings)) from None
         image_info = available.get(topics.image)
         image_count = image_info.message_count if image_info is not None else 0
         if image_info is None:
@@ -242,6 +253,7 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         # Damage found while reading chunks is reported by the reader as it goes.
         warnings.extend(w for w in reader.warnings if w not in warnings)
         truncated = reader.truncated
+        damage = list(reader.warnings) if truncated else []
     for topic, count in bad.items():
         if count:
             warnings.append(f'{count} unreadable or invalid messages on {topic} skipped')
@@ -254,8 +266,9 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                         f'truth poses in {", ".join(sorted(truth_frames))}: both are used as '
                         'if they were in the camera optical frame')
     if k_matrix is None:
-        raise ScoringError(f'{path}: no valid camera info on {topics.camera_info} '
-                           '(missing, or K with zero, negative or non-finite focal lengths)')
+        raise ScoringError(_cause_first(
+            f'{path}: no valid camera info on {topics.camera_info} (missing, or K with zero, '
+            'negative or non-finite focal lengths)', damage))
     out = {}
     for topic, role in ((topics.truth, 'truth'), (topics.estimate, 'estimate')):
         rows = series[topic]
@@ -263,7 +276,7 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
             out[role] = PoseSeries.empty()
             continue
         if not rows:
-            raise ScoringError(f'{path}: no {role} poses on {topic}')
+            raise ScoringError(_cause_first(f'{path}: no {role} poses on {topic}', damage))
         a = np.asarray(rows, dtype=np.float64)
         finite = np.all(np.isfinite(a[:, 2:]), axis=1)
         if not finite.any():
