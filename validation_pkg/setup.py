@@ -28,7 +28,8 @@ setup(
             'recorder_node = validation_pkg.recording.recorder_node:main',
             'score_bag = validation_pkg.scoring.score_cli:main',
             'calibrate_tracker = validation_pkg.calibration.calibrate_cli:main',
-            'paper_table1 = validation_pkg.experiments.table1_cli:main'
+            'paper_table1 = validation_pkg.experiments.table1_cli:main',
+            'register_camera = validation_pkg.registration.register_cli:main',
         ],
     },
 )

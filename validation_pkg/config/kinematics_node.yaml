@@ -15,3 +15,6 @@
     pending_limit: 1000
     # Period of the /diagnostics status, seconds [0.1, 60.0].
     diagnostics_period_s: 1.0
+    # register_camera YAML: T_cam_rcm from it instead of the ECM joint states (the ECM topic
+    # is then not subscribed); empty: the ECM chain.
+    camera_registration_file: ''

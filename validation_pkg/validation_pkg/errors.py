@@ -28,3 +28,7 @@ class PipelineError(ValidationError):
 
 class RecorderError(ValidationError):
     """The recorder cannot record (bag exists, bad topic list, unknown type, write failure)."""
+
+
+class RegistrationError(ValidationError):
+    """The camera cannot be registered (too few frames, degenerate motion, bad file)."""

@@ -5,6 +5,10 @@ Subscribes ``/PSM1/measured_js`` and ``/ECM/measured_js`` (reliable, deep queues
 ``/PSM1/truth/marker_pose`` and ``/PSM1/truth/tool_tip_pose`` (PoseStamped in
 ``ECM_camera_optical``, stamp = the PSM joint state's stamp) with the latest ECM state.
 
+With ``camera_registration_file`` set (a ``register_camera`` output), T_cam_rcm comes from
+that file instead of the ECM's joint states, and the ECM topic is not subscribed: a real
+robot's recording gets its truth from the PSM joint states and the registration.
+
 - PSM states that arrive before the first ECM state are kept (up to ``pending_limit``) and
   published as soon as an ECM state arrives, so the first frames are not lost.
 - A bad joint state (missing, unknown or duplicated names, non-finite positions, arrays of
@@ -32,8 +36,11 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from validation_pkg.errors import JointStateError, KinematicsError, ValidationError
+from validation_pkg.errors import (JointStateError, KinematicsError, RegistrationError,
+                                   ValidationError)
+from validation_pkg.registration.registration_file import read_registration
 from validation_pkg.truth.model import matrix_to_position_quat, TruthModel
+from validation_pkg.truth.offline import truth_poses
 
 NODE_NAME = 'kinematics_node'
 DEPTH_RANGE = (1, 100000)
@@ -56,6 +63,9 @@ PARAMETERS = (
               *PENDING_RANGE),
     ParamSpec('diagnostics_period_s', 1.0, 'period of the /diagnostics status (s)',
               *PERIOD_RANGE_S),
+    ParamSpec('camera_registration_file', '',
+              'register_camera YAML: T_cam_rcm from it instead of the ECM joint states '
+              '(the ECM topic is then not needed); empty: the ECM chain'),
 )
 _DEFAULTS = {spec.name: spec.default for spec in PARAMETERS}
 
@@ -71,6 +81,7 @@ class KinematicsNodeConfig:
     qos_depth: int = _DEFAULTS['qos_depth']
     pending_limit: int = _DEFAULTS['pending_limit']
     diagnostics_period_s: float = _DEFAULTS['diagnostics_period_s']
+    camera_registration_file: str = _DEFAULTS['camera_registration_file']
 
     def validate(self) -> None:
         """Raise ValidationError naming an empty name parameter (the specs check the rest)."""
@@ -99,6 +110,9 @@ class KinematicsNode(Node):
             raise KinematicsError(
                 f'{exc} (parameters model_path={c.model_path!r}, psm_prefix={c.psm_prefix!r}, '
                 f'ecm_prefix={c.ecm_prefix!r}, camera_frame={c.camera_frame!r})') from None
+        self._T_cam_rcm = None
+        if c.camera_registration_file:
+            self._T_cam_rcm = self._read_registration(c.camera_registration_file)
         warn_unknown_parameters(self)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -110,7 +124,9 @@ class KinematicsNode(Node):
                                               contract.truth_tool_tip_pose_topic(psm), qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(JointState, contract.measured_js_topic(psm), self._on_psm, qos)
-        self.create_subscription(JointState, contract.measured_js_topic(ecm), self._on_ecm, qos)
+        if self._T_cam_rcm is None:
+            self.create_subscription(JointState, contract.measured_js_topic(ecm), self._on_ecm,
+                                     qos)
         self._ecm_q = None
         self._pending: deque[JointState] = deque(maxlen=max(1, self.config.pending_limit))
         self._last_psm_ns: int | None = None
@@ -122,7 +138,23 @@ class KinematicsNode(Node):
         self._period_published = 0
         self._period_start = time.monotonic()
         self.create_timer(self.config.diagnostics_period_s, self._publish_diagnostics)
-        self.get_logger().info(f'ground truth from {self.truth.model_path}')
+        source = (f'the camera registration {c.camera_registration_file}'
+                  if self._T_cam_rcm is not None else 'the ECM joint states')
+        self.get_logger().info(f'ground truth from {self.truth.model_path}, camera from '
+                               f'{source}')
+
+    def _read_registration(self, path: str) -> Any:
+        c = self.config
+        try:
+            reg = read_registration(path)
+        except RegistrationError as exc:
+            raise RegistrationError(f'{exc} (parameter camera_registration_file)') from None
+        rcm = contract.site_name(c.psm_prefix, 'rcm')
+        if reg.parent_frame != c.camera_frame or reg.child_frame != rcm:
+            raise RegistrationError(
+                f'{path}: registers {reg.child_frame} in {reg.parent_frame}, this node needs '
+                f'{rcm} in {c.camera_frame} (parameters psm_prefix, camera_frame)')
+        return reg.T_cam_rcm
 
     def _reject(self, exc: JointStateError) -> None:
         self.counts['rejected'] += 1
@@ -148,7 +180,7 @@ class KinematicsNode(Node):
 
     def _on_psm(self, msg: JointState) -> None:
         self.counts['psm_received'] += 1
-        if self._ecm_q is None:
+        if self._ecm_q is None and self._T_cam_rcm is None:
             # Beyond pending_limit the oldest is dropped; with a limit of 0, every one is.
             if self.config.pending_limit == 0 or len(self._pending) == self._pending.maxlen:
                 self.counts['pending_dropped'] += 1
@@ -173,7 +205,7 @@ class KinematicsNode(Node):
                 f'PSM stamp did not increase ({t_ns} <= {self._last_psm_ns} ns); '
                 'publishing it anyway', throttle_duration_sec=2.0)
         self._last_psm_ns = t_ns
-        poses = self.truth.poses(q, self._ecm_q)
+        poses = truth_poses(self.truth, q, T_cam_rcm=self._T_cam_rcm, ecm_q=self._ecm_q)
         for pub, t in ((self._marker_pub, poses.T_cam_marker),
                        (self._tip_pub, poses.T_cam_tooltip)):
             pub.publish(self._pose_msg(msg, t))
@@ -194,7 +226,7 @@ class KinematicsNode(Node):
     def _publish_diagnostics(self) -> None:
         status = DiagnosticStatus(name=f'{NODE_NAME}: ground truth',
                                   hardware_id=str(self.truth.model_path))
-        if self._ecm_q is None:
+        if self._ecm_q is None and self._T_cam_rcm is None:
             status.level, status.message = DiagnosticStatus.WARN, 'waiting for ECM joint state'
         elif self._period_rejected:
             status.level = DiagnosticStatus.WARN

@@ -37,6 +37,7 @@ PSM_IGNORED_JOINTS: tuple[str, ...] = ('jaw',)
 CAMERA_FRAME = contract.OPTICAL_FRAME
 MARKER_FRAME = contract.MARKER_SITE
 TOOLTIP_FRAME = contract.TOOL_TIP_SITE
+RCM_FRAME = contract.RCM_SITE
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,14 @@ class TruthPoses:
 
     T_cam_marker: NDArray[np.float64]
     T_cam_tooltip: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RcmPoses:
+    """Poses of the marker and the tool tip in the PSM's remote-centre frame (4x4, metres)."""
+
+    T_rcm_marker: NDArray[np.float64]
+    T_rcm_tooltip: NDArray[np.float64]
 
 
 def joint_positions_by_name(names: Sequence[str], positions: Sequence[float],
@@ -198,7 +207,8 @@ class TruthModel:
 
     def __init__(self, model_path: str | Path | None = None, psm_prefix: str = contract.PSM,
                  ecm_prefix: str = contract.ECM, camera_frame: str = CAMERA_FRAME,
-                 marker_frame: str = MARKER_FRAME, tooltip_frame: str = TOOLTIP_FRAME) -> None:
+                 marker_frame: str = MARKER_FRAME, tooltip_frame: str = TOOLTIP_FRAME,
+                 rcm_frame: str = RCM_FRAME) -> None:
         if model_path is None or str(model_path) == '':
             try:
                 model_path = scene_model_path()
@@ -217,10 +227,11 @@ class TruthModel:
         self.mjcf_ecm_joints = tuple(f'{ecm_prefix}_{n}' for n in ECM_JOINTS)
         self._psm_idx_q = self._q_indices(self.mjcf_psm_joints)
         self._ecm_idx_q = self._q_indices(self.mjcf_ecm_joints)
-        for name in (camera_frame, marker_frame, tooltip_frame):
+        for name in (camera_frame, marker_frame, tooltip_frame, rcm_frame):
             if not self._model.existFrame(name):
                 raise KinematicsError(f'site {name} not in model {path}')
         self._cam_id = self._model.getFrameId(camera_frame)
+        self._rcm_id = self._model.getFrameId(rcm_frame)
         self._marker_id = self._model.getFrameId(marker_frame)
         self._tooltip_id = self._model.getFrameId(tooltip_frame)
         self._data = self._model.createData()
@@ -324,6 +335,38 @@ class TruthModel:
         return TruthPoses(
             T_cam_marker=_se3_to_matrix(cam_inv * self._data.oMf[self._marker_id]),
             T_cam_tooltip=_se3_to_matrix(cam_inv * self._data.oMf[self._tooltip_id]))
+
+    def rcm_poses(self, psm_q: ArrayLike) -> RcmPoses:
+        """
+        Return the marker and tool-tip poses in the PSM's remote-centre frame (``PSM1_rcm``).
+
+        Only the PSM's joints move these (the ECM's are left at their reference).
+        """
+        pin = self._pin
+        ecm_q = self._qpos0[self._ecm_idx_q]
+        pin.framesForwardKinematics(self._model, self._data, self.configuration(psm_q, ecm_q))
+        rcm_inv = self._data.oMf[self._rcm_id].inverse()
+        return RcmPoses(
+            T_rcm_marker=_se3_to_matrix(rcm_inv * self._data.oMf[self._marker_id]),
+            T_rcm_tooltip=_se3_to_matrix(rcm_inv * self._data.oMf[self._tooltip_id]))
+
+    def camera_rcm_transform(self, psm_q: ArrayLike, ecm_q: ArrayLike) -> NDArray[np.float64]:
+        """Return T_cam_rcm (4x4): a point of the RCM frame in the camera's optical frame."""
+        pin = self._pin
+        pin.framesForwardKinematics(self._model, self._data, self.configuration(psm_q, ecm_q))
+        return _se3_to_matrix(self._data.oMf[self._cam_id].inverse()
+                              * self._data.oMf[self._rcm_id])
+
+    def poses_registered(self, psm_q: ArrayLike, T_cam_rcm: ArrayLike) -> TruthPoses:
+        """
+        Return the camera-frame poses from the PSM joints and a registration (no ECM joints).
+
+        :param T_cam_rcm: the camera registration: a point of the RCM frame in the camera's.
+        """
+        t = np.asarray(T_cam_rcm, dtype=np.float64)
+        local = self.rcm_poses(psm_q)
+        return TruthPoses(T_cam_marker=t @ local.T_rcm_marker,
+                          T_cam_tooltip=t @ local.T_rcm_tooltip)
 
     def psm_positions(self, names: Sequence[str], positions: Sequence[float],
                       velocities: Sequence[float] = (),
