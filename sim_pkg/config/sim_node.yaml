@@ -11,6 +11,7 @@
     real_time_factor: 1.0
     seed: -1
     band_rgb: [-1.0, -1.0, -1.0]
+    publish_marker_mask: true
     diagnostics_period_s: 1.0
     start_delay_s: 0.5
     min_readers: 0

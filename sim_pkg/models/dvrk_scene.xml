@@ -17,6 +17,29 @@
     <material name="tissue" rgba="0.86 0.52 0.52 1" specular="0.35" shininess="0.4"/>
     <material name="tissue_fold" rgba="0.78 0.42 0.45 1" specular="0.3" shininess="0.3"/>
     <material name="metal" rgba="0.62 0.63 0.65 1.0" specular="0.6" shininess="0.7"/>
+    <texture name="tissue_texture" type="2d" builtin="flat" width="256" height="256" rgb1="1 1 1"/>
+    <material name="tissue_textured" texture="tissue_texture" texuniform="true" texrepeat="12 12" rgba="1 1 1 1" specular="0.35" shininess="0.4"/>
+    <material name="jaw_metal" rgba="0.13 0.13 0.14 1.0" specular="0.5" shininess="0.5"/>
+    <material name="object_box_0" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_box_1" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_box_2" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_box_3" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_ellipsoid_0" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_ellipsoid_1" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_ellipsoid_2" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_ellipsoid_3" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_capsule_0" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_capsule_1" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_capsule_2" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_capsule_3" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_cylinder_0" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_cylinder_1" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_cylinder_2" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_cylinder_3" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_sphere_0" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_sphere_1" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_sphere_2" rgba="0.5 0.5 0.5 1"/>
+    <material name="object_sphere_3" rgba="0.5 0.5 0.5 1"/>
   </asset>
   <worldbody>
     <light name="overhead" pos="0.05 0.05 0.45" dir="-0.1 -0.1 -1" directional="false"
@@ -29,6 +52,7 @@
           pos="0.04 0.01 -0.03" euler="0 0 -0.8" material="tissue_fold"/>
     <geom name="tissue_fold_3" type="ellipsoid" size="0.03 0.02 0.004"
           pos="0.0 -0.06 -0.03" euler="0 0 1.2" material="tissue_fold"/>
+    <light name="side_light" active="false" pos="0.1 -0.1 0.1" dir="-1 1 -1" directional="false" castshadow="false" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1" cutoff="45"/>
     <body name="robots">
       <body name="PSM1_base" pos="0.0 0.06010407640085655 0.04974873734152915" quat="-0.0 0.0 0.655201741360129 0.7554539549957063">
         <site name="PSM1_rcm" size="0.002" rgba="1 1 0 0" group="3"/>
@@ -44,8 +68,8 @@
               <body name="PSM1_link4" pos="0.0 0.0 0.4162" quat="1.0 0.0 0.0 0.0" gravcomp="1">
                 <inertial pos="0.0 0.0 -0.2" mass="0.05" diaginertia="0.0007 0.0007 4e-07"/>
                 <joint name="PSM1_roll" type="hinge" axis="0 0 1" range="-4.53786 4.53786" armature="0.001" damping="0.001"/>
-                <geom name="PSM1_shaft" type="cylinder" size="0.004" fromto="0 0 -0.4162 0 0 -0.004" rgba="0.62 0.63 0.65 1.0" material="metal"/>
-                <geom name="PSM1_band" type="cylinder" size="0.0042 0.01" pos="0 0 -0.025" rgba="0.0 0.8 0.1 1.0"/>
+                <geom name="PSM1_shaft" type="cylinder" size="0.004" fromto="0 0 -0.4162 0 0 -0.004" rgba="0.62 0.63 0.65 1.0" material="metal" group="2"/>
+                <geom name="PSM1_band" type="cylinder" size="0.0042 0.01" pos="0 0 -0.025" rgba="0.0 0.8 0.1 1.0" group="2"/>
                 <geom name="PSM1_clevis" type="cylinder" size="0.0038" fromto="0 0 -0.004 0 0 0.0015" rgba="0.13 0.13 0.14 1.0"/>
                 <site name="PSM1_marker" pos="0 0 -0.025" quat="0.7071067811865476 0.0 -0.7071067811865475 0.0" size="0.002" rgba="1 0 1 0" group="3"/>
                 <body name="PSM1_link5" pos="0.0 0.0 0.0" quat="0.5 -0.5 -0.5 -0.5" gravcomp="1">
@@ -95,6 +119,66 @@
           </body>
         </body>
       </body>
+    </body>
+    <body name="object_box_0" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_box_0" type="box" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_box_0"/>
+    </body>
+    <body name="object_box_1" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_box_1" type="box" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_box_1"/>
+    </body>
+    <body name="object_box_2" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_box_2" type="box" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_box_2"/>
+    </body>
+    <body name="object_box_3" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_box_3" type="box" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_box_3"/>
+    </body>
+    <body name="object_ellipsoid_0" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_ellipsoid_0" type="ellipsoid" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_ellipsoid_0"/>
+    </body>
+    <body name="object_ellipsoid_1" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_ellipsoid_1" type="ellipsoid" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_ellipsoid_1"/>
+    </body>
+    <body name="object_ellipsoid_2" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_ellipsoid_2" type="ellipsoid" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_ellipsoid_2"/>
+    </body>
+    <body name="object_ellipsoid_3" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_ellipsoid_3" type="ellipsoid" size="0.005 0.005 0.005" group="4" contype="0" conaffinity="0" material="object_ellipsoid_3"/>
+    </body>
+    <body name="object_capsule_0" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_capsule_0" type="capsule" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_capsule_0"/>
+    </body>
+    <body name="object_capsule_1" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_capsule_1" type="capsule" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_capsule_1"/>
+    </body>
+    <body name="object_capsule_2" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_capsule_2" type="capsule" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_capsule_2"/>
+    </body>
+    <body name="object_capsule_3" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_capsule_3" type="capsule" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_capsule_3"/>
+    </body>
+    <body name="object_cylinder_0" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_cylinder_0" type="cylinder" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_cylinder_0"/>
+    </body>
+    <body name="object_cylinder_1" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_cylinder_1" type="cylinder" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_cylinder_1"/>
+    </body>
+    <body name="object_cylinder_2" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_cylinder_2" type="cylinder" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_cylinder_2"/>
+    </body>
+    <body name="object_cylinder_3" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_cylinder_3" type="cylinder" size="0.005 0.005" group="4" contype="0" conaffinity="0" material="object_cylinder_3"/>
+    </body>
+    <body name="object_sphere_0" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_sphere_0" type="sphere" size="0.005" group="4" contype="0" conaffinity="0" material="object_sphere_0"/>
+    </body>
+    <body name="object_sphere_1" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_sphere_1" type="sphere" size="0.005" group="4" contype="0" conaffinity="0" material="object_sphere_1"/>
+    </body>
+    <body name="object_sphere_2" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_sphere_2" type="sphere" size="0.005" group="4" contype="0" conaffinity="0" material="object_sphere_2"/>
+    </body>
+    <body name="object_sphere_3" mocap="true" pos="0.0 0.0 -1.0">
+      <geom name="object_sphere_3" type="sphere" size="0.005" group="4" contype="0" conaffinity="0" material="object_sphere_3"/>
     </body>
   </worldbody>
   <actuator>

@@ -43,6 +43,25 @@ BAND_RGBA = (*DEFAULT_BAND_RGB, 1.0)
 SHAFT_RGBA = (0.62, 0.63, 0.65, 1.0)
 DARK_RGBA = (0.13, 0.13, 0.14, 1.0)
 JAW_LENGTH_M = 0.012
+# Geom groups: the band and its shaft alone in BAND_GROUP, so that a render with only that
+# group enabled gives the band's full footprint (the visibility mask; the shaft is there
+# because it hides the band's end caps, which lie inside it); the scene objects in HIDDEN_GROUP,
+# which MuJoCo's default render options leave out, until a scenario shows them.
+BAND_GROUP = 2
+HIDDEN_GROUP = 4
+
+# --- Scene objects: mocap bodies a scenario may show and move (occluders, distractors) ----
+# Slots per geom type; each is a mocap body with one geom, parked below the tissue and in
+# HIDDEN_GROUP, so that a scenario without scene objects renders exactly as without them.
+# They come after the robots' body: Pinocchio reads only the first body under worldbody.
+SCENE_OBJECT_TYPES = ('box', 'ellipsoid', 'capsule', 'cylinder', 'sphere')
+SCENE_OBJECT_SLOTS = 4
+PARKED_POS_M = (0.0, 0.0, -1.0)
+# The side light: off unless a scenario turns it on (a light placed to cast shadows).
+SIDE_LIGHT = 'side_light'
+# The tissue texture: its texels are written by the simulator (seeded) when a scenario asks.
+TISSUE_TEXTURE = 'tissue_texture'
+TISSUE_TEXTURE_SIZE_PX = 256
 
 # --- Physics: per-joint reflected inertia and servo bandwidth -----------------------------
 SERVO_OMEGA_RAD_S = 150.0
@@ -76,6 +95,11 @@ ECM_LINKS = (
     LinkSpec(0.4, (2e-3, 2e-3, 3e-4), (0.0, 0.0, 0.1), 0.5, 0.5),
     LinkSpec(0.2, (2e-3, 2e-3, 2e-5), (0.0, 0.0, -0.15), 5e-3, 5e-3),
 )
+
+
+def scene_object_name(geom_type: str, slot: int) -> str:
+    """Return the name of a scene object's mocap body and geom (``object_box_0``)."""
+    return f'object_{geom_type}_{slot}'
 
 
 def _fmt(values: NDArray[np.float64] | tuple[float, ...] | list[float]) -> str:
@@ -177,10 +201,10 @@ def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
         # roll body (frame 4): the shaft, the coloured band and the wrist clevis
         3: [f'<geom name="{prefix}_shaft" type="cylinder" size="{SHAFT_RADIUS_M!r}" '
             f'fromto="0 0 {-SHAFT_LENGTH_M!r} 0 0 -0.004" rgba="{_fmt(SHAFT_RGBA)}" '
-            f'material="metal"/>',
+            f'material="metal" group="{BAND_GROUP}"/>',
             f'<geom name="{prefix}_band" type="cylinder" size="{SHAFT_RADIUS_M + 0.0002!r} '
             f'{BAND_LENGTH_M / 2.0!r}" pos="0 0 {-BAND_CENTRE_FROM_WRIST_M!r}" '
-            f'rgba="{_fmt(BAND_RGBA)}"/>',
+            f'rgba="{_fmt(BAND_RGBA)}" group="{BAND_GROUP}"/>',
             f'<geom name="{prefix}_clevis" type="cylinder" size="{SHAFT_RADIUS_M * 0.95!r}" '
             f'fromto="0 0 -0.004 0 0 0.0015" rgba="{_fmt(DARK_RGBA)}"/>',
             # x axis along the shaft toward the tip: Ry(-90 deg) maps x to z4
@@ -267,11 +291,56 @@ def _ecm_xml(prefix: str) -> tuple[list[str], list[str]]:
     return lines, actuators
 
 
-def generate_mjcf() -> str:
-    """Return the scene model as MJCF text."""
+def _scene_object_xml() -> list[str]:
+    """Return the mocap bodies of the scene-object slots (hidden, parked, no contacts)."""
+    lines = []
+    for geom_type in SCENE_OBJECT_TYPES:
+        for slot in range(SCENE_OBJECT_SLOTS):
+            name = scene_object_name(geom_type, slot)
+            size = '0.005' if geom_type == 'sphere' else \
+                '0.005 0.005' if geom_type in ('capsule', 'cylinder') else '0.005 0.005 0.005'
+            lines += [f'    <body name="{name}" mocap="true" pos="{_fmt(PARKED_POS_M)}">',
+                      f'      <geom name="{name}" type="{geom_type}" size="{size}" '
+                      f'group="{HIDDEN_GROUP}" contype="0" conaffinity="0" '
+                      f'material="{name}"/>',
+                      '    </body>']
+    return lines
+
+
+def _scene_object_materials() -> list[str]:
+    """Return one material per scene-object slot (its colour and shine set per scenario)."""
+    return [f'    <material name="{scene_object_name(t, k)}" rgba="0.5 0.5 0.5 1"/>'
+            for t in SCENE_OBJECT_TYPES for k in range(SCENE_OBJECT_SLOTS)]
+
+
+def generate_mjcf(scene_objects: bool = True) -> str:
+    """
+    Return the scene model as MJCF text.
+
+    :param scene_objects: include the scene-object slots, the side light, the tissue texture
+        and the jaw material (all unused unless a scenario turns them on; False gives the
+        model without them, which renders the same images).
+    """
     psm_lines, psm_act = _psm_xml(PSM)
     ecm_lines, ecm_act = _ecm_xml(ECM)
     tissue_half = 0.5
+    extra_assets, extra_lights, objects = '', '', []
+    if scene_objects:
+        n = TISSUE_TEXTURE_SIZE_PX
+        extra_assets = '\n'.join([
+            f'    <texture name="{TISSUE_TEXTURE}" type="2d" builtin="flat" width="{n}" '
+            f'height="{n}" rgb1="1 1 1"/>',
+            f'    <material name="tissue_textured" texture="{TISSUE_TEXTURE}" '
+            'texuniform="true" texrepeat="12 12" rgba="1 1 1 1" specular="0.35" '
+            'shininess="0.4"/>',
+            # the jaws and clevis as metal when a scenario asks (geom colour, default shine)
+            f'    <material name="jaw_metal" rgba="{_fmt(DARK_RGBA)}" specular="0.5" '
+            'shininess="0.5"/>',
+        ] + _scene_object_materials()) + '\n'
+        extra_lights = (f'    <light name="{SIDE_LIGHT}" active="false" pos="0.1 -0.1 0.1" '
+                        'dir="-1 1 -1" directional="false" castshadow="false" '
+                        'diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1" cutoff="45"/>\n')
+        objects = _scene_object_xml()
     head = f"""<?xml version="1.0"?>
 <!-- GENERATED by sim_pkg/sim_pkg/scene_generator.py from the dVRK DH tables; do not edit by
      hand (re-run: .venv/bin/python -m sim_pkg.scene_generator). -->
@@ -291,7 +360,7 @@ def generate_mjcf() -> str:
     <material name="tissue" rgba="0.86 0.52 0.52 1" specular="0.35" shininess="0.4"/>
     <material name="tissue_fold" rgba="0.78 0.42 0.45 1" specular="0.3" shininess="0.3"/>
     <material name="metal" rgba="{_fmt(SHAFT_RGBA)}" specular="0.6" shininess="0.7"/>
-  </asset>
+{extra_assets}  </asset>
   <worldbody>
     <light name="overhead" pos="0.05 0.05 0.45" dir="-0.1 -0.1 -1" directional="false"
            castshadow="true" diffuse="0.45 0.43 0.42" specular="0.1 0.1 0.1" cutoff="60"/>
@@ -303,7 +372,7 @@ def generate_mjcf() -> str:
           pos="0.04 0.01 {TISSUE_TOP_Z_M!r}" euler="0 0 -0.8" material="tissue_fold"/>
     <geom name="tissue_fold_3" type="ellipsoid" size="0.03 0.02 0.004"
           pos="0.0 -0.06 {TISSUE_TOP_Z_M!r}" euler="0 0 1.2" material="tissue_fold"/>
-"""
+{extra_lights}"""
     tail = """  </worldbody>
   <actuator>
 """ + '\n'.join(psm_act + ecm_act) + """
@@ -314,7 +383,7 @@ def generate_mjcf() -> str:
     # the worldbody, and this keeps every site of both arms as a Pinocchio frame.
     root = ['    <body name="robots">'] + ['  ' + line for line in psm_lines + ecm_lines] \
         + ['    </body>']
-    return head + '\n'.join(root) + '\n' + tail
+    return head + '\n'.join(root + objects) + '\n' + tail
 
 
 def main(argv: list[str] | None = None) -> int:

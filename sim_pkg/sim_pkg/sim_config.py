@@ -43,6 +43,9 @@ PARAMETERS = (
     ParamSpec('band_rgb', list(KEEP_BAND_RGB),
               "band colour override, 3 values in [0, 1] (all -1: the scenario's)",
               -1.0, 1.0, length=3),
+    ParamSpec('publish_marker_mask', True,
+              "publish the band's visibility truth (mono8 mask: 255 visible, 128 hidden, 0 "
+              'elsewhere) with every image; two segmentation renders per frame'),
     ParamSpec('diagnostics_period_s', 1.0, 'wall-time period of /diagnostics', 0.05, 60.0),
     ParamSpec('start_delay_s', 0.5,
               'wall time between start-up and the first frame, so that running readers '
@@ -83,6 +86,7 @@ class SimNodeConfig:
     real_time_factor: float = 1.0
     seed: int = -1
     band_rgb: tuple[float, float, float] = KEEP_BAND_RGB
+    publish_marker_mask: bool = True
     diagnostics_period_s: float = 1.0
     start_delay_s: float = 0.5
     min_readers: int = 0

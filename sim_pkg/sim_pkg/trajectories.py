@@ -9,6 +9,9 @@ Every preset maps time (s) to the 7 commanded PSM joint values in PSM_COMMAND_JO
   (piecewise minimum-jerk segments along arcs, looping).
 - circle, figure8: closed curves of yaw and pitch with a smooth ramp-up of the phase rate.
 - random_smooth: seeded sums of slow sinusoids on every joint, faded in smoothly.
+
+Every preset takes ``speed``, a time scale (2.0 runs the same path twice as fast: the
+trajectory at t is the speed-1 one at speed * t). EcmTrajectory moves the endoscope.
 """
 from __future__ import annotations
 
@@ -87,6 +90,7 @@ class CircleParams:
     insertion_m: float = 0.1
     roll_amplitude_rad: float = 1.0
     ramp_s: float = 2.0
+    speed: float = 1.0  # time scale, as for every preset
 
 
 @dataclass(frozen=True)
@@ -99,6 +103,7 @@ class Figure8Params:
     insertion_m: float = 0.1
     roll_amplitude_rad: float = 1.0
     ramp_s: float = 2.0
+    speed: float = 1.0  # time scale, as for every preset
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,7 @@ class RandomSmoothParams:
     max_frequency_hz: float = 0.2
     amplitude_fraction: float = 0.9  # of the half-width of the safe box
     ramp_s: float = 2.0
+    speed: float = 1.0  # time scale, as for every preset
 
 
 PRESET_PARAMS: dict[str, type] = {
@@ -269,6 +275,7 @@ class PeriodicTrajectory:
         """Return joint commands at t_s."""
         t, scalar = _as_times(t_s)
         p = self.p
+        t = t * p.speed
         phi = _ramped_phase(t, p.period_s, p.ramp_s)
         env = _ramp(t, p.ramp_s)
         out = np.tile(CENTRE, (t.shape[0], 1))
@@ -305,11 +312,46 @@ class RandomSmoothTrajectory:
     def __call__(self, t_s: ArrayLike) -> NDArray[np.float64]:
         """Return joint commands at t_s."""
         t, scalar = _as_times(t_s)
+        t = t * self.p.speed
         env = _ramp(t, self.p.ramp_s)[:, None]
         arg = 2.0 * math.pi * self.freq_hz[None] * t[:, None, None] + self.phase[None]
         # |wave| <= amplitude_fraction * half-width by construction: no clipping (keeps C2)
         wave = (self.amp[None] * np.sin(arg)).sum(axis=2)
         out = self.centre[None] + env * wave
+        return out[0] if scalar else out
+
+
+class EcmTrajectory:
+    """
+    The ECM's joints (yaw, pitch, insertion, roll) about q0, one ramped sinusoid each.
+
+    q_j(t) = q0_j + A_j (sin(phi_j(t) + p_j) - sin(p_j)): at t = 0 the ECM is at rest on q0
+    (the phase rate rises from 0 by the min-jerk ramp, so velocity and acceleration start at 0).
+    """
+
+    def __init__(self, q0: ArrayLike, amplitude: ArrayLike, period_s: ArrayLike,
+                 phase_deg: ArrayLike, ramp_s: float, speed: float = 1.0) -> None:
+        """Store the motion (4 values per array, dVRK ECM joint order)."""
+        self.q0 = np.asarray(q0, dtype=np.float64)
+        self.amplitude = np.asarray(amplitude, dtype=np.float64)
+        self.period_s = np.asarray(period_s, dtype=np.float64)
+        self.phase_rad = np.radians(np.asarray(phase_deg, dtype=np.float64))
+        if np.any(self.period_s <= 0.0) or speed <= 0.0:
+            raise TrajectoryError('ECM motion periods and speed must be > 0')
+        self.ramp_s = float(ramp_s)
+        self.speed = float(speed)
+
+    def __call__(self, t_s: ArrayLike) -> NDArray[np.float64]:
+        """Return ECM joint commands, shape (4,) for a scalar time or (N, 4)."""
+        t, scalar = _as_times(t_s)
+        t = t * self.speed
+        out = np.tile(self.q0, (t.shape[0], 1))
+        for j in range(4):
+            if self.amplitude[j] == 0.0:
+                continue
+            phi = _ramped_phase(t, float(self.period_s[j]), self.ramp_s)
+            out[:, j] += self.amplitude[j] * (np.sin(phi + self.phase_rad[j])
+                                              - math.sin(self.phase_rad[j]))
         return out[0] if scalar else out
 
 

@@ -1,0 +1,98 @@
+"""
+The per-frame visibility truth of the band: a mono8 mask from two segmentation renders.
+
+No ROS here. 255 where the band is seen, 128 where it is behind something opaque (a scene
+object, the jaws, the tissue), 0 elsewhere. The first render draws what the camera image
+draws except translucent objects (smoke, alpha < 0.5), and its band pixels are the visible
+ones; the second draws the band's geom group alone, which gives its whole footprint; the
+footprint minus the visible pixels is the hidden part. Fog does not hide the band here.
+"""
+from __future__ import annotations
+
+import cv2
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from sim_pkg.scene_conditions import SHOWN_GROUP
+from sim_pkg.scene_generator import BAND_GROUP
+
+VISIBLE = 255
+HIDDEN = 128
+ABSENT = 0
+
+
+def _option(groups: tuple[int, ...]) -> mujoco.MjvOption:
+    option = mujoco.MjvOption()
+    option.geomgroup[:] = 0
+    for g in groups:
+        option.geomgroup[g] = 1
+    # only geoms: no sites, joints or lights drawn into the segmentation
+    option.sitegroup[:] = 0
+    return option
+
+
+def mask_from_segmentation(all_seg: NDArray[np.int32], band_seg: NDArray[np.int32],
+                           band_geom: int) -> NDArray[np.uint8]:
+    """Return the mask of two segmentation images (H x W x 2: object id, object type)."""
+    geom = int(mujoco.mjtObj.mjOBJ_GEOM)
+    visible = (all_seg[..., 0] == band_geom) & (all_seg[..., 1] == geom)
+    footprint = (band_seg[..., 0] == band_geom) & (band_seg[..., 1] == geom)
+    mask = np.zeros(all_seg.shape[:2], dtype=np.uint8)
+    mask[footprint] = HIDDEN
+    mask[visible] = VISIBLE
+    return mask
+
+
+class MarkerMaskRenderer:
+    """Segmentation renders of the band with and without what stands in front of it."""
+
+    def __init__(self, renderer: mujoco.Renderer, camera_id: int, band_geom: int,
+                 model: mujoco.MjModel | None = None, fovy_deg: float | None = None,
+                 source_map: NDArray[np.float64] | None = None) -> None:
+        """
+        Use an existing renderer; segmentation is switched on only while the mask renders.
+
+        :param fovy_deg: the camera's field of view for these renders (the wider one of a
+            render with a distortion margin; model then names the model to set it on).
+        :param source_map: H x W x 2, for every published pixel where it is in the render
+            (the lens distortion's map): the mask is resampled through it, nearest neighbour,
+            so that it describes the published image pixel for pixel.
+        """
+        self._renderer = renderer
+        self._camera_id = camera_id
+        self.band_geom = band_geom
+        self._model = model
+        self._fovy_deg = fovy_deg
+        self._maps = None if source_map is None else (
+            source_map[..., 0].astype(np.float32), source_map[..., 1].astype(np.float32))
+        self._all = _option((SHOWN_GROUP, BAND_GROUP))
+        self._band = _option((BAND_GROUP,))
+
+    def _update(self, data: mujoco.MjData, option: mujoco.MjvOption) -> None:
+        if self._fovy_deg is None or self._model is None:
+            self._renderer.update_scene(data, camera=self._camera_id, scene_option=option)
+            return
+        m = self._model
+        fovy_deg = float(m.cam_fovy[self._camera_id])
+        m.cam_fovy[self._camera_id] = self._fovy_deg
+        try:
+            self._renderer.update_scene(data, camera=self._camera_id, scene_option=option)
+        finally:
+            m.cam_fovy[self._camera_id] = fovy_deg
+
+    def render(self, data: mujoco.MjData) -> NDArray[np.uint8]:
+        """Return the mask (H x W, uint8, top row first) of the current state."""
+        r = self._renderer
+        r.enable_segmentation_rendering()
+        try:
+            self._update(data, self._all)
+            all_seg = r.render()
+            self._update(data, self._band)
+            band_seg = r.render()
+        finally:
+            r.disable_segmentation_rendering()
+        mask = mask_from_segmentation(all_seg, band_seg, self.band_geom)
+        if self._maps is not None:
+            mask = cv2.remap(mask, self._maps[0], self._maps[1], cv2.INTER_NEAREST,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=ABSENT)
+        return mask
