@@ -89,6 +89,25 @@ def tracker_pose_topic(arm: str) -> str:
     return f'/{arm}/tracker/marker_pose'
 
 
+def tracker_pose_cov_topic(arm: str) -> str:
+    """
+    Return the tracker's filtered estimate topic (``/PSM1/tracker/marker_pose_cov``).
+
+    geometry_msgs/PoseWithCovarianceStamped, same stamp and frame as the PoseStamped.
+    """
+    return f'/{arm}/tracker/marker_pose_cov'
+
+
+def tracker_status_topic(arm: str) -> str:
+    """
+    Return the tracker's per-frame status topic (``/PSM1/tracker/status``).
+
+    diagnostic_msgs/DiagnosticStatus: tracked, predicted or lost, with the confidence and the
+    filtered image-plane state as key-values (the image stamp in ``stamp_ns``).
+    """
+    return f'/{arm}/tracker/status'
+
+
 def tracker_overlay_topic(arm: str) -> str:
     """Return the tracker's overlay image topic (``/PSM1/tracker/overlay``)."""
     return f'/{arm}/tracker/overlay'
@@ -109,6 +128,8 @@ TRUTH_TOOL_TIP_POSE_TOPIC = truth_tool_tip_pose_topic(PSM)
 TRUTH_MARKER_MASK_TOPIC = truth_marker_mask_topic(PSM)
 TRACKER_POSE_TOPIC = tracker_pose_topic(PSM)
 TRACKER_OVERLAY_TOPIC = tracker_overlay_topic(PSM)
+TRACKER_POSE_COV_TOPIC = tracker_pose_cov_topic(PSM)
+TRACKER_STATUS_TOPIC = tracker_status_topic(PSM)
 
 MARKER_SITE = site_name(PSM, 'marker')
 TOOL_TIP_SITE = site_name(PSM, 'tool_tip')
@@ -118,5 +139,5 @@ RCM_SITE = site_name(PSM, 'rcm')
 RECORDED_TOPICS = (
     IMAGE_TOPIC, CAMERA_INFO_TOPIC, PSM_JS_TOPIC, PSM_JAW_JS_TOPIC, ECM_JS_TOPIC,
     TRUTH_MARKER_POSE_TOPIC, TRUTH_TOOL_TIP_POSE_TOPIC, TRACKER_POSE_TOPIC,
-    DIAGNOSTICS_TOPIC, CLOCK_TOPIC,
+    TRACKER_POSE_COV_TOPIC, TRACKER_STATUS_TOPIC, DIAGNOSTICS_TOPIC, CLOCK_TOPIC,
 )

@@ -5,6 +5,8 @@
     image_topic: '/ECM/camera/image_raw'  # camera images (sensor-data QoS)
     camera_info_topic: '/ECM/camera/camera_info'  # camera info (intrinsics K)
     pose_topic: '/PSM1/tracker/marker_pose'  # estimates (PoseStamped, reliable)
+    pose_cov_topic: '/PSM1/tracker/marker_pose_cov'  # filtered estimates with covariance
+    status_topic: '/PSM1/tracker/status'  # per-frame status: tracked, predicted or lost
     overlay_topic: '/PSM1/tracker/overlay'  # overlay images (rgb8)
     frame_id: 'ECM_camera_optical'  # frame of the estimates; empty: the image header frame
     pose_queue_depth: 100  # depth of the reliable pose publisher queue
@@ -42,3 +44,13 @@
     tip_min_contrast: 25.0  # darkness contrast (0..255) that decides the tip side
     flip_confirm_frames: 3  # frames of contrary evidence before the direction flips
     max_gap_frames: 15  # lost frames after which the direction history is forgotten
+    filter_jerk_psd_px: 3000000.0  # filter: white-jerk spectral density of u and v (px^2/s^5)
+    filter_jerk_psd_deg: 1000000.0  # filter: white-jerk spectral density of the angle (deg^2/s^5)
+    filter_sigma_px: 0.6  # filter: measurement standard deviation of u and v (px)
+    filter_sigma_deg: 0.2  # filter: measurement standard deviation of the angle (deg)
+    filter_gate_px: 15.0  # filter: a measurement farther from the prediction is refused (px)
+    filter_gate_angle_deg: 30.0  # filter: an angle farther from the prediction is refused (deg)
+    filter_max_coast_frames: 5  # filter: frames predicted without a measurement before lost
+    gate_area_factor: 3.0  # a candidate's area within this factor of the band's
+    gate_min_radius_px: 30.0  # smallest candidate window around the prediction (px)
+    refuse_partial: true  # refuse a band touching the image border (coast on the prediction)

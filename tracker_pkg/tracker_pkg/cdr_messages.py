@@ -171,3 +171,37 @@ def pose_stamped_cdr(stamp_ns: int, frame_id: str, xyz_m: tuple[float, float, fl
     w, x, y, z = quat_wxyz
     out += _POSE_LE.pack(float(xyz_m[0]), float(xyz_m[1]), float(xyz_m[2]), x, y, z, w)
     return bytes(out)
+
+
+_F64x36_LE = struct.Struct('<36d')
+
+
+def pose_with_covariance_stamped_cdr(stamp_ns: int, frame_id: str,
+                                     xyz_m: tuple[float, float, float],
+                                     quat_wxyz: tuple[float, float, float, float],
+                                     covariance: tuple[float, ...]) -> bytes:
+    """Return a little-endian CDR-serialized geometry_msgs/PoseWithCovarianceStamped."""
+    head = pose_stamped_cdr(stamp_ns, frame_id, xyz_m, quat_wxyz)
+    return head + _F64x36_LE.pack(*(float(c) for c in covariance))
+
+
+def _cdr_string(out: bytearray, text: str) -> None:
+    out += b'\x00' * ((-(len(out) - 4)) % 4)
+    data = text.encode('utf-8') + b'\x00'
+    out += _U32_LE.pack(len(data)) + data
+
+
+def diagnostic_status_cdr(level: int, name: str, message: str, hardware_id: str,
+                          values: list[tuple[str, str]]) -> bytes:
+    """Return a little-endian CDR-serialized diagnostic_msgs/DiagnosticStatus."""
+    out = bytearray(b'\x00\x01\x00\x00')
+    out += bytes([level & 0xFF])
+    _cdr_string(out, name)
+    _cdr_string(out, message)
+    _cdr_string(out, hardware_id)
+    out += b'\x00' * ((-(len(out) - 4)) % 4)
+    out += _U32_LE.pack(len(values))
+    for key, value in values:
+        _cdr_string(out, key)
+        _cdr_string(out, value)
+    return bytes(out)

@@ -16,10 +16,13 @@ import re
 from typing import Any, Mapping
 
 from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
-                                 TRACKER_OVERLAY_TOPIC, TRACKER_POSE_TOPIC)
+                                 TRACKER_OVERLAY_TOPIC, TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC,
+                                 TRACKER_STATUS_TOPIC)
 from common_pkg.errors import ParameterError, YamlInputError
 from common_pkg.params import check_values, ParamSpec
 from common_pkg.yaml_io import load_yaml
+from tracker_pkg.core.estimator import EstimatorConfig
+from tracker_pkg.core.motion_filter import FilterConfig
 from tracker_pkg.core.projection import load_calibration, PROJECTIONS
 from tracker_pkg.core.segmentation import HsvRange, MORPH_OPS
 from tracker_pkg.core.tracker import (AXIS_SOURCES, CENTRE_MODELS, DEPTH_SOURCES, METHODS,
@@ -27,6 +30,8 @@ from tracker_pkg.core.tracker import (AXIS_SOURCES, CENTRE_MODELS, DEPTH_SOURCES
 from tracker_pkg.errors import CalibrationError, TrackerConfigError
 
 _D = TrackerConfig()
+_E = EstimatorConfig()
+_F = _E.motion
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -34,6 +39,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('image_topic', IMAGE_TOPIC, 'camera images (sensor-data QoS)'),
     ParamSpec('camera_info_topic', CAMERA_INFO_TOPIC, 'camera info (intrinsics K)'),
     ParamSpec('pose_topic', TRACKER_POSE_TOPIC, 'estimates (PoseStamped, reliable)'),
+    ParamSpec('pose_cov_topic', TRACKER_POSE_COV_TOPIC,
+              'filtered estimates with covariance (PoseWithCovarianceStamped, reliable)'),
+    ParamSpec('status_topic', TRACKER_STATUS_TOPIC,
+              'per-frame status: tracked, predicted or lost (DiagnosticStatus, reliable)'),
     ParamSpec('overlay_topic', TRACKER_OVERLAY_TOPIC, 'overlay images (rgb8)'),
     ParamSpec('frame_id', OPTICAL_FRAME,
               'frame of the estimates; empty: the image header frame'),
@@ -93,6 +102,31 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'frames of contrary evidence before the direction flips', 1, 1000),
     ParamSpec('max_gap_frames', _D.max_gap_frames,
               'lost frames after which the direction history is forgotten', 0, 100000),
+    # The motion filter and the gate.
+    ParamSpec('filter_jerk_psd_px', _F.jerk_psd[0],
+              'filter: white-jerk spectral density of u and v (px^2/s^5)', 1e-3, 1e12),
+    ParamSpec('filter_jerk_psd_deg', _F.jerk_psd[2],
+              'filter: white-jerk spectral density of the angle (deg^2/s^5)', 1e-3, 1e12),
+    ParamSpec('filter_sigma_px', _F.measurement_sigma[0],
+              'filter: measurement standard deviation of u and v (px)', 1e-3, 1e3),
+    ParamSpec('filter_sigma_deg', _F.measurement_sigma[2],
+              'filter: measurement standard deviation of the angle (deg)', 1e-3, 1e3),
+    ParamSpec('filter_gate_px', _F.gate_px,
+              'filter: a measurement farther from the prediction is refused (px; at least '
+              '5 sigma)', 0.1, 4096.0),
+    ParamSpec('filter_gate_angle_deg', _F.gate_angle_deg,
+              'filter: an angle farther from the prediction is refused (deg; at least 5 sigma)',
+              0.1, 180.0),
+    ParamSpec('filter_max_coast_frames', _F.max_coast_frames,
+              'filter: frames predicted without a measurement before the band is lost',
+              0, 10000),
+    ParamSpec('gate_area_factor', _E.area_factor,
+              "a candidate's area within this factor of the band's (re-acquisition gate)",
+              1.01, 100.0),
+    ParamSpec('gate_min_radius_px', _E.min_gate_radius_px,
+              'smallest candidate window around the prediction (px)', 1.0, 4096.0),
+    ParamSpec('refuse_partial', _E.refuse_partial,
+              'refuse a band touching the image border (coast on the prediction)'),
 )
 PARAMETERS_BY_NAME = {p.name: p for p in PARAMETERS}
 
@@ -104,6 +138,8 @@ class NodeConfig:
     image_topic: str
     camera_info_topic: str
     pose_topic: str
+    pose_cov_topic: str
+    status_topic: str
     overlay_topic: str
     frame_id: str
     pose_queue_depth: int
@@ -114,9 +150,11 @@ class NodeConfig:
     opencv_threads: int
     calibration_file: str
     tracker: TrackerConfig
+    estimator: EstimatorConfig = EstimatorConfig()
 
 
-_TOPIC_PARAMETERS = ('image_topic', 'camera_info_topic', 'pose_topic', 'overlay_topic')
+_TOPIC_PARAMETERS = ('image_topic', 'camera_info_topic', 'pose_topic', 'pose_cov_topic',
+                     'status_topic', 'overlay_topic')
 # ROS 2 topic names: tokens of letters, digits and underscores (not starting with a digit)
 # separated by single slashes, optionally absolute (leading /) or private (leading ~/).
 _TOPIC_RE = re.compile(r'^(~/|/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
@@ -181,14 +219,28 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         tracker.validate()
     except TrackerConfigError as exc:
         raise TrackerConfigError(f'parameter {exc}') from None
+    filt = FilterConfig(
+        jerk_psd=(v['filter_jerk_psd_px'], v['filter_jerk_psd_px'], v['filter_jerk_psd_deg']),
+        measurement_sigma=(v['filter_sigma_px'], v['filter_sigma_px'], v['filter_sigma_deg']),
+        initial_rate_sigma=_F.initial_rate_sigma,
+        initial_acceleration_sigma=_F.initial_acceleration_sigma,
+        gate_px=v['filter_gate_px'], gate_angle_deg=v['filter_gate_angle_deg'],
+        gate_sigmas=_F.gate_sigmas, max_coast_frames=v['filter_max_coast_frames'],
+        default_dt_s=_F.default_dt_s, max_dt_s=_F.max_dt_s)
+    estimator = EstimatorConfig(
+        motion=filt, gate_radius_sigmas=_E.gate_radius_sigmas,
+        min_gate_radius_px=v['gate_min_radius_px'], area_factor=v['gate_area_factor'],
+        confirm_frames=_E.confirm_frames, refuse_partial=v['refuse_partial'],
+        depth_rel_sigma=_E.depth_rel_sigma)
     return NodeConfig(
         image_topic=v['image_topic'], camera_info_topic=v['camera_info_topic'],
-        pose_topic=v['pose_topic'], overlay_topic=v['overlay_topic'], frame_id=v['frame_id'],
+        pose_topic=v['pose_topic'], pose_cov_topic=v['pose_cov_topic'],
+        status_topic=v['status_topic'], overlay_topic=v['overlay_topic'], frame_id=v['frame_id'],
         pose_queue_depth=v['pose_queue_depth'], frame_queue_size=v['frame_queue_size'],
         publish_overlay=v['publish_overlay'],
         overlay_max_rate_hz=v['overlay_max_rate_hz'],
         diagnostics_period_s=v['diagnostics_period_s'], opencv_threads=v['opencv_threads'],
-        calibration_file=v['calibration_file'], tracker=tracker)
+        calibration_file=v['calibration_file'], tracker=tracker, estimator=estimator)
 
 
 def tracker_config_from_values(values: Mapping[str, Any]) -> TrackerConfig:

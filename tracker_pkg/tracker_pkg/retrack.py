@@ -2,10 +2,13 @@
 Offline re-tracking: run the Tracker over a recording's images, without a ROS graph.
 
 The output bag holds the camera info, every other topic of the input copied through as is
-(the truth /PSM1/truth/*, joint states, ...), and fresh estimates on the pose topic, one per
-image where the target was found, stamped with the image's stamp and logged at the image's
-log time. The input's own tracker outputs (/PSM1/tracker/*) are left out, and so are the
-images unless copy_images is set (they make the output as big as the input).
+(the truth /PSM1/truth/*, joint states, ...), and fresh estimates as tracker_node publishes
+them, stamped with the image's stamp and logged at the image's log time: the pose topic
+(tracked or predicted frames), the filtered pose with covariance and the per-frame status.
+With smoother set, the filtered pose and the status's state are the forward-backward (RTS)
+smoothed ones: the best offline estimate of every frame from all frames. The input's own
+tracker outputs (/PSM1/tracker/*) are left out, and so are the images unless copy_images is
+set (they make the output as big as the input).
 """
 from __future__ import annotations
 
@@ -18,17 +21,23 @@ from bag_pkg.qos import qos_profile
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
 from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, PSM,
-                                 TRACKER_POSE_TOPIC)
+                                 TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC, TRACKER_STATUS_TOPIC)
 import numpy as np
-from tracker_pkg.cdr_messages import camera_info_k_from_cdr, parse_image_cdr, pose_stamped_cdr
+from tracker_pkg.cdr_messages import (camera_info_k_from_cdr, diagnostic_status_cdr,
+                                      parse_image_cdr, pose_stamped_cdr,
+                                      pose_with_covariance_stamped_cdr)
+from tracker_pkg.core.estimator import Estimate, Estimator, EstimatorConfig
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
 from tracker_pkg.core.tracker import Tracker, TrackerConfig, TrackResult
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, RetrackError
+from tracker_pkg.estimate_messages import LEVELS, STATUS_NAME, status_values
 from tracker_pkg.image_conversion import camera_matrix_from_k, image_to_rgb
 
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
+POSE_COV_TYPE = 'geometry_msgs/msg/PoseWithCovarianceStamped'
+STATUS_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
 TRACKER_PREFIX = f'/{PSM}/tracker/'
 
 
@@ -39,9 +48,13 @@ class RetrackOptions:
     image_topic: str = IMAGE_TOPIC
     camera_info_topic: str = CAMERA_INFO_TOPIC
     pose_topic: str = TRACKER_POSE_TOPIC
+    pose_cov_topic: str = TRACKER_POSE_COV_TOPIC
+    status_topic: str = TRACKER_STATUS_TOPIC
     frame_id: str = OPTICAL_FRAME
     copy_images: bool = False
     compression: str = 'zstd'
+    smoother: bool = False
+    estimator: EstimatorConfig = EstimatorConfig()
 
 
 @dataclass(frozen=True)
@@ -51,6 +64,7 @@ class RetrackStats:
     images: int
     estimates: int
     lost: int
+    predicted: int
     bad_images: int
     bad_camera_infos: int
     copied: int
@@ -67,6 +81,22 @@ def pose_cdr(stamp_ns: int, frame_id: str, result: TrackResult) -> bytes:
     """Return the serialized PoseStamped of a found result (same content as tracker_node)."""
     xyz = result.xyz_m if result.xyz_m is not None else (0.0, 0.0, 0.0)
     return pose_stamped_cdr(stamp_ns, frame_id, xyz, angle_deg_to_quat_wxyz(result.angle_deg))
+
+
+def estimate_messages(e: Estimate, frame_id: str
+                      ) -> tuple[bytes | None, bytes | None, bytes]:
+    """Return the CDR of an Estimate's PoseStamped, PoseWithCovarianceStamped and status."""
+    pose = cov = None
+    if e.pose_uv_angle is not None:
+        quat = angle_deg_to_quat_wxyz(e.pose_uv_angle[2])
+        pose = pose_stamped_cdr(e.t_ns, frame_id, e.pose_xyz_m or (0.0, 0.0, 0.0), quat)
+        if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
+            cov = pose_with_covariance_stamped_cdr(
+                e.t_ns, frame_id, e.filtered_xyz_m,
+                angle_deg_to_quat_wxyz(e.filtered.angle_deg), e.covariance_6x6)
+    status = diagnostic_status_cdr(LEVELS[e.status], STATUS_NAME, e.status, PSM,
+                                   status_values(e))
+    return pose, cov, status
 
 
 def _camera_matrix(data: bytes) -> np.ndarray:
@@ -123,14 +153,18 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
         except BagError as exc:
             raise RetrackError(f'cannot create {out_bag}: {exc}') from None
         tracker = Tracker(cfg, k)
-        images = estimates = lost = bad_images = bad_infos = copied = 0
+        estimator = Estimator(tracker, opts.estimator, keep_history=opts.smoother)
+        log_times: list[tuple[int, str]] = []
+        images = estimates = lost = predicted = bad_images = bad_infos = copied = 0
         total = image_info.message_count
         try:
             for name in copied_topics:
                 info = topics[name]
                 writer.add_topic(name, info.msg_type, info.offered_qos_profiles or None)
-            writer.add_topic(opts.pose_topic, POSE_TYPE,
-                             [qos_profile(reliability='reliable', depth=100)])
+            reliable = [qos_profile(reliability='reliable', depth=100)]
+            writer.add_topic(opts.pose_topic, POSE_TYPE, reliable)
+            writer.add_topic(opts.pose_cov_topic, POSE_COV_TYPE, reliable)
+            writer.add_topic(opts.status_topic, STATUS_TYPE, reliable)
             wanted = copied_topics + ([opts.image_topic] if not opts.copy_images else [])
             for msg in reader.messages(topics=wanted):
                 if msg.topic != opts.image_topic:
@@ -154,14 +188,28 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 except ImageFormatError:
                     bad_images += 1
                     continue
-                result = tracker.track(rgb)
-                if not result.found:
+                e = estimator.step(img.stamp_ns, rgb)
+                frame_id = opts.frame_id or img.frame_id
+                pose, cov, status = estimate_messages(e, frame_id)
+                t_log = msg.log_time_ns
+                if pose is None:
                     lost += 1
                 else:
-                    writer.write(opts.pose_topic,
-                                 pose_cdr(img.stamp_ns, opts.frame_id or img.frame_id, result),
-                                 msg.log_time_ns, msg.log_time_ns)
+                    writer.write(opts.pose_topic, pose, t_log, t_log)
                     estimates += 1
+                    predicted += e.status == 'predicted'
+                if opts.smoother:
+                    log_times.append((t_log, frame_id))
+                    continue
+                if cov is not None:
+                    writer.write(opts.pose_cov_topic, cov, t_log, t_log)
+                writer.write(opts.status_topic, status, t_log, t_log)
+            if opts.smoother:
+                for e, (t_log, frame_id) in zip(estimator.smoothed(), log_times):
+                    _, cov, status = estimate_messages(e, frame_id)
+                    if cov is not None:
+                        writer.write(opts.pose_cov_topic, cov, t_log, t_log)
+                    writer.write(opts.status_topic, status, t_log, t_log)
             writer.close()
         except BagError as exc:
             try:
@@ -170,6 +218,7 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 pass
             raise RetrackError(f'{exc}') from None
         warnings = tuple(reader.warnings)
-    return RetrackStats(images=images, estimates=estimates, lost=lost, bad_images=bad_images,
+    return RetrackStats(images=images, estimates=estimates, lost=lost, predicted=predicted,
+                        bad_images=bad_images,
                         bad_camera_infos=bad_infos, copied=copied,
                         seconds=time.perf_counter() - start, warnings=warnings)

@@ -51,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description='Run the tracker over the images of a recording (no ROS graph) and write '
                     'a new bag with the camera info, the other topics copied through (truth, '
-                    'joint states) and fresh estimates on the pose topic.')
+                    'joint states) and fresh estimates: the pose topic, the filtered pose with '
+                    'covariance and the per-frame status, as tracker_node publishes them.')
     p.add_argument('in_bag', metavar='IN_BAG', help='input bag directory (or .mcap file)')
     p.add_argument('out_bag', metavar='OUT_BAG', help='output bag directory (must not exist)')
     p.add_argument('--params-file',
@@ -62,6 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--projection', choices=('pinhole', 'paper'),
                    help='override the projection')
     p.add_argument('--calibration-file', help='calibration YAML (depth_m, paper coefficients)')
+    p.add_argument('--smoother', action='store_true',
+                   help='write the forward-backward (RTS) smoothed filter estimates on the '
+                        'filtered pose and status topics (the pose topic stays the forward '
+                        "pass's)")
     p.add_argument('--copy-images', action='store_true',
                    help='copy the images too (the output is then as large as the input)')
     p.add_argument('--image-topic', default=IMAGE_TOPIC)
@@ -96,7 +101,8 @@ def _run(args: argparse.Namespace) -> int:
     options = RetrackOptions(image_topic=args.image_topic,
                              camera_info_topic=args.camera_info_topic,
                              pose_topic=args.pose_topic, frame_id=node_cfg.frame_id,
-                             copy_images=args.copy_images)
+                             copy_images=args.copy_images, smoother=args.smoother,
+                             estimator=node_cfg.estimator)
     bar = _ProgressBar(PROG, enabled=not args.no_progress and sys.stderr.isatty())
     try:
         stats = retrack_bag(args.in_bag, args.out_bag, node_cfg.tracker, options, bar)
@@ -104,8 +110,9 @@ def _run(args: argparse.Namespace) -> int:
         bar.close()
     for warning in stats.warnings:
         _warn(warning)
-    print(f'{PROG}: {stats.images} images, {stats.estimates} estimates, {stats.lost} lost, '
-          f'{stats.bad_images} bad images, {stats.copied} messages copied; '
+    print(f'{PROG}: {stats.images} images, {stats.estimates} estimates '
+          f'({stats.predicted} predicted), {stats.lost} lost, {stats.bad_images} bad images, '
+          f'{stats.copied} messages copied; '
           f'{stats.frames_per_s:.0f} frames/s -> {args.out_bag}')
     return 0
 

@@ -2,8 +2,10 @@
 tracker_node: the instrument tracker on the ROS graph.
 
 Subscribes to the camera image (sensor-data QoS) and camera info; publishes the estimate
-(/PSM1/tracker/marker_pose, reliable, deep queue), the overlay (rate-limited, optional) and
-/diagnostics. Images go through a small bounded queue (frame_queue_size) to a worker thread:
+(/PSM1/tracker/marker_pose, reliable, deep queue: tracked or predicted frames, nothing when
+lost), the filtered estimate with covariance (/PSM1/tracker/marker_pose_cov), the per-frame
+status (/PSM1/tracker/status), the overlay (rate-limited, optional) and /diagnostics.
+Images go through a small bounded queue (frame_queue_size) to a worker thread:
 never a queue without bound; when it is full the oldest frame is dropped and counted.
 """
 from __future__ import annotations
@@ -20,16 +22,18 @@ from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, r
 from common_pkg.stamps import header_ns
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 from rclpy.exceptions import InvalidTopicNameException, NameValidationException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
+from tracker_pkg.core.estimator import Estimate, Estimator
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
 from tracker_pkg.core.overlay import draw_overlay
 from tracker_pkg.core.tracker import Tracker
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, TrackerConfigError
+from tracker_pkg.estimate_messages import LEVELS, STATUS_NAME, status_values
 from tracker_pkg.frame_queue import FrameQueue
 from tracker_pkg.image_conversion import camera_info_matrix, fill_image_msg, image_msg_to_rgb
 from tracker_pkg.node_config import node_config_from_values, NodeConfig, PARAMETERS
@@ -52,12 +56,14 @@ class TrackerNode(Node):
         if self.config.opencv_threads > 0:
             cv2.setNumThreads(self.config.opencv_threads)
         self._tracker = Tracker(self.config.tracker)
+        self._estimator = Estimator(self._tracker, self.config.estimator)
         self._k: np.ndarray | None = None
         self._k_lock = threading.Lock()
         self._k_event = threading.Event()
         self._queue: FrameQueue[tuple[Image, float]] = FrameQueue(self.config.frame_queue_size)
         self.processed = 0
         self.lost = 0
+        self.predicted = 0
         self.bad_images = 0
         self.no_camera_info = 0
         self.bad_camera_info = 0
@@ -83,6 +89,9 @@ class TrackerNode(Node):
         pose_qos = QoSProfile(depth=c.pose_queue_depth, reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_LAST)
         self._pose_pub = self.create_publisher(PoseStamped, c.pose_topic, pose_qos)
+        self._pose_cov_pub = self.create_publisher(PoseWithCovarianceStamped, c.pose_cov_topic,
+                                                   pose_qos)
+        self._status_pub = self.create_publisher(DiagnosticStatus, c.status_topic, pose_qos)
         self._overlay_pub = (self.create_publisher(Image, c.overlay_topic,
                                                    qos_profile_sensor_data)
                              if c.publish_overlay else None)
@@ -152,12 +161,15 @@ class TrackerNode(Node):
         if k is not None and (self._tracker.camera_matrix is None
                               or not np.array_equal(k, self._tracker.camera_matrix)):
             self._tracker.set_camera_matrix(k)
-        result = self._tracker.track(rgb)
+        estimate = self._estimator.step(header_ns(msg), rgb)
+        result = estimate.raw
         self.processed += 1
-        if result.found:
-            self._publish_pose(msg, result)
+        if estimate.pose_uv_angle is not None:
+            self._publish_pose(msg, estimate)
+            self.predicted += estimate.status == 'predicted'
         else:
             self.lost += 1
+        self._publish_status(estimate)
         now_ns = self.get_clock().now().nanoseconds
         t1 = time.perf_counter()
         with self._stats_lock:
@@ -166,16 +178,27 @@ class TrackerNode(Node):
             self._latency_ms.append((now_ns - header_ns(msg)) / 1e6)
         self._maybe_publish_overlay(msg, rgb, result)
 
-    def _publish_pose(self, msg: Image, result: Any) -> None:
+    def _publish_pose(self, msg: Image, e: Estimate) -> None:
         pose = PoseStamped()
         pose.header.stamp = msg.header.stamp
         pose.header.frame_id = self.config.frame_id or msg.header.frame_id
-        x, y, z = result.xyz_m if result.xyz_m is not None else (0.0, 0.0, 0.0)
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = x, y, z
-        w, qx, qy, qz = angle_deg_to_quat_wxyz(result.angle_deg)
-        o = pose.pose.orientation
-        o.w, o.x, o.y, o.z = w, qx, qy, qz
+        _fill_pose(pose.pose, e.pose_xyz_m, e.pose_uv_angle[2])
         self._pose_pub.publish(pose)
+        if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
+            cov = PoseWithCovarianceStamped()
+            cov.header = pose.header
+            _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
+            cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
+            self._pose_cov_pub.publish(cov)
+
+    def _publish_status(self, e: Estimate) -> None:
+        status = DiagnosticStatus()
+        status.level = bytes([LEVELS[e.status]])
+        status.name = STATUS_NAME
+        status.message = e.status
+        status.hardware_id = PSM
+        status.values = [KeyValue(key=k, value=v) for k, v in status_values(e)]
+        self._status_pub.publish(status)
 
     def _maybe_publish_overlay(self, msg: Image, rgb: np.ndarray, result: Any) -> None:
         if self._overlay_pub is None:
@@ -201,6 +224,7 @@ class TrackerNode(Node):
         return {
             'received': float(self._queue.put_count), 'processed': float(self.processed),
             'dropped': float(self.dropped), 'lost': float(self.lost),
+            'predicted': float(self.predicted),
             'bad_images': float(self.bad_images), 'no_camera_info': float(self.no_camera_info),
             'bad_camera_info': float(self.bad_camera_info),
             'processing_ms_median': float(np.median(proc)),
@@ -234,6 +258,13 @@ class TrackerNode(Node):
         if self._worker.is_alive():
             self._worker.join(timeout=2.0)
         super().destroy_node()
+
+
+def _fill_pose(pose: Any, xyz_m: tuple[float, float, float] | None, angle_deg: float) -> None:
+    x, y, z = xyz_m if xyz_m is not None else (0.0, 0.0, 0.0)
+    pose.position.x, pose.position.y, pose.position.z = x, y, z
+    o = pose.orientation
+    o.w, o.x, o.y, o.z = angle_deg_to_quat_wxyz(angle_deg)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -15,6 +15,8 @@
       - /PSM1/truth/marker_pose
       - /PSM1/truth/tool_tip_pose
       - /PSM1/tracker/marker_pose
+      - /PSM1/tracker/marker_pose_cov
+      - /PSM1/tracker/status
       - /diagnostics
       - /clock
     # History depth of the recording subscriptions [1, 100000].

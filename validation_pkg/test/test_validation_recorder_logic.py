@@ -53,7 +53,11 @@ def test_rclpy_profiles_convert_to_rosbag2_dicts():
 
 def test_default_topics_are_the_contract_set():
     assert '/PSM1/tracker/overlay' not in DEFAULT_TOPICS
-    assert len(DEFAULT_TOPICS) == len(set(DEFAULT_TOPICS)) == 10
+    assert len(DEFAULT_TOPICS) == len(set(DEFAULT_TOPICS))
+    # What the scorer and retrack_bag need is all there, the tracker's status included.
+    assert {contract.IMAGE_TOPIC, contract.CAMERA_INFO_TOPIC, contract.TRUTH_MARKER_POSE_TOPIC,
+            contract.TRACKER_POSE_TOPIC, contract.TRACKER_POSE_COV_TOPIC,
+            contract.TRACKER_STATUS_TOPIC} <= set(DEFAULT_TOPICS)
     assert DEFAULT_TOPICS == tuple(contract.RECORDED_TOPICS)
 
 

@@ -172,6 +172,8 @@ class TrackResult:
     for `fast`); corners_px the V-RBR; band_corners_px stage 1's minimum-area rectangle;
     direction the unit image direction toward the tool tip; angle_deg the signed angle of
     image_geometry (range (-180, 180]); paper_angle_deg = acos([0, 1] . direction) = |angle_deg|.
+    partial: the band touches the image border (part of it may be outside: its centre and
+    axis are not trustworthy).
     """
 
     found: bool
@@ -188,6 +190,7 @@ class TrackResult:
     marker_area_px: float = 0.0
     candidates: int = 0
     used_roi: bool = False
+    partial: bool = False
     timings: TrackTimings = field(default_factory=TrackTimings)
 
 
@@ -205,6 +208,28 @@ class _Band:
     extent_px: tuple[float, float]  # along the axis, from centroid_px
     candidates: int
     box: tuple[int, int, int, int]  # x, y, w, h of the contour, full frame
+
+
+@dataclass(frozen=True)
+class Expectation:
+    """Where the band should be and how large (from the motion filter): the candidates' gate."""
+
+    centre_px: tuple[float, float]
+    radius_px: float
+    area_px: float = 0.0          # 0: no size gate
+    area_factor: float = 3.0
+
+    def fits(self, contour: NDArray[np.int32], area_px: float, x0: int, y0: int) -> bool:
+        """Return whether a contour (region coordinates, region origin x0, y0) fits."""
+        if self.area_px > 0.0 and not (self.area_px / self.area_factor <= area_px
+                                       <= self.area_px * self.area_factor):
+            return False
+        m = cv2.moments(contour)
+        if m['m00'] <= 0.0:
+            return False
+        du = m['m10'] / m['m00'] + x0 - self.centre_px[0]
+        dv = m['m01'] / m['m00'] + y0 - self.centre_px[1]
+        return du * du + dv * dv <= self.radius_px * self.radius_px
 
 
 _MAX_SHAFT_FILL = 0.5
@@ -253,6 +278,7 @@ class Tracker:
                                            c.max_gap_frames)
         self._last_box: tuple[int, int, int, int] | None = None
         self._last_width_px = 0.0
+        self._expect: Expectation | None = None
 
     @property
     def camera_matrix(self) -> NDArray[np.float64] | None:
@@ -265,9 +291,38 @@ class Tracker:
         self._k_inv = np.linalg.inv(self._k)
 
     def reset(self) -> None:
-        """Forget the temporal state (region of interest and direction history)."""
+        """Forget the temporal state (region of interest, direction history, expectation)."""
         self._resolver.reset()
         self._last_box = None
+        self._expect = None
+
+    def expect(self, expectation: Expectation | None) -> None:
+        """
+        Gate the next frames' candidates (fast method): only a blob that fits is taken.
+
+        A blob fits when its centroid is within radius_px of centre_px and its area within a
+        factor area_factor of area_px; the largest fitting blob is the band. With an
+        expectation and no region of interest, the search starts in a window around it (the
+        full frame when nothing fits there). None: no gate (the largest blob).
+        """
+        self._expect = expectation
+        if expectation is not None and self._last_box is None:
+            cx, cy = expectation.centre_px
+            r = expectation.radius_px
+            self._last_box = (int(cx - r), int(cy - r), int(2 * r) + 1, int(2 * r) + 1)
+
+    def forget_search_box(self) -> None:
+        """Drop the region of interest (the next frame searches the full frame or the gate)."""
+        self._last_box = None
+
+    def position_m(self, u: float, v: float, depth_m: float
+                   ) -> tuple[float, float, float] | None:
+        """Return the position of pixel (u, v) at depth_m by the configured projection."""
+        if self.config.projection == 'paper':
+            return paper_position_m(u, v, self.config.paper_calibration, depth_m)
+        if self._k is not None:
+            return pinhole_position_m(self._k, u, v, depth_m)
+        return None
 
     def track(self, rgb: NDArray[np.uint8]) -> TrackResult:
         """
@@ -343,11 +398,12 @@ class Tracker:
         hsv = rgb_to_hsv(rgb[y0:y1, x0:x1])
         mask = clean_mask(threshold_hsv(hsv, c.band_hsv), c.morph_op, c.morph_kernel_px)
         best, best_area, candidates = None, c.min_area_px, 0
+        e = self._expect
         for contour in find_contours(mask):
             area = cv2.contourArea(contour)
             if area > c.min_area_px:
                 candidates += 1
-                if area > best_area:
+                if area > best_area and (e is None or e.fits(contour, area, x0, y0)):
                     best, best_area = contour, area
         if best is None:
             return None
@@ -503,18 +559,16 @@ class Tracker:
         depth_m = c.depth_m
         if c.depth_source == 'band_width' and self._k is not None and band.radius_px > 0.0:
             depth_m = float(self._k[0, 0]) * c.band_radius_m / band.radius_px
-        if c.projection == 'paper':
-            xyz = paper_position_m(u, v, c.paper_calibration, depth_m)
-        elif self._k is not None:
-            xyz = pinhole_position_m(self._k, u, v, depth_m)
-        else:
-            xyz = None
+        xyz = self.position_m(u, v, depth_m)
         self._last_box = band.box
         self._last_width_px = band.width_px
+        bx, by, bw, bh = band.box
+        partial = bx <= 0 or by <= 0 or bx + bw >= rgb.shape[1] or by + bh >= rgb.shape[0]
         t3 = time.perf_counter_ns()
         return TrackResult(
             found=True, centroid_px=(float(u), float(v)), band_centroid_px=band.centroid_px,
             corners_px=corners, band_corners_px=band.rect_corners_px, direction=direction,
             angle_deg=angle, paper_angle_deg=paper_angle, xyz_m=xyz, band_area_px=band.area_px,
             marker_area_px=float(marker_area_px), candidates=band.candidates, used_roi=used_roi,
+            partial=partial,
             timings=TrackTimings(_ms(t0, t1), _ms(t1, t2), _ms(t2, t3), _ms(t0, t3)))

@@ -9,6 +9,8 @@ from typing import Any
 from validation_pkg.errors import ScoringError
 from validation_pkg.scoring.bag_input import read_scoring_inputs, Topics
 from validation_pkg.scoring.evaluate import evaluate, Evaluation, ScoreOptions
+from validation_pkg.scoring.filtered import score_filtered
+from validation_pkg.scoring.paper_preset import score_paper_preset
 from validation_pkg.scoring.report import format_table3, write_report_md, write_score_json
 
 
@@ -45,6 +47,9 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
     read_s = time.perf_counter() - start
     evaluation = evaluate(inputs, options)
     scores = evaluation.scores
+    # The tracker's filtered output (its status topic) and the paper's published preset.
+    scores['filtered'] = score_filtered(path, evaluation.series)
+    scores['paper_preset'] = score_paper_preset(evaluation.series)
     scores['bag'] = str(path)
     files: list[Path] = []
     if out_dir is not None:

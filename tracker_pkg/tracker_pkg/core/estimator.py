@@ -1,0 +1,274 @@
+"""
+The tracker with a conscience: each frame's measurement gated, filtered, and given a status.
+
+`Estimator.step(t_ns, rgb)` runs the Tracker on the frame, then decides what the frame's
+measurement is worth:
+
+- a band touching the image border is `partial`: its visible centroid is not the band's
+  centre, so the measurement is refused (the frame coasts on the prediction);
+- a measurement too far from the motion filter's prediction (a jump to a distractor, a
+  180-degree flip: MotionFilter's gate) is refused;
+- while the filter coasts, the tracker takes only a blob near the prediction and of the
+  band's size (Tracker.expect), so its search window never locks on a refused blob;
+- after a loss, a candidate of the band's size starts a tentative track that must be
+  confirmed by the next frame (inside the gate) before it is reported.
+
+The answer (Estimate) carries the status (tracked, predicted, lost), the confidence, the
+filtered image-plane state with its covariance, the pose to publish (the raw measurement when
+tracked, the prediction when predicted, none when lost) and the filtered pose with a 6x6
+covariance in the optical frame.
+
+Pure numpy/OpenCV; no ROS.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from tracker_pkg.core.motion_filter import (FilterConfig, FilterEstimate, LOST, MotionFilter,
+                                            PREDICTED, rts_smooth, TRACKED)
+from tracker_pkg.core.tracker import Expectation, Tracker, TrackResult
+
+# Variance given to the rotations about the optical x and y axes: the tracker does not
+# measure them (rad^2; large means unknown to a consumer of PoseWithCovariance).
+UNMEASURED_ROTATION_VAR = 1.0e6
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """
+    The gate's and the re-acquisition's rules beside the filter's noise model.
+
+    gate_radius_sigmas: the candidate window's radius in standard deviations of the predicted
+    position (at least min_gate_radius_px). area_factor: a candidate's area within this factor
+    of the last accepted band's while tracking, reacquire_area_factor after a loss, when the
+    candidate must also lie within reacquire_speed_px_s x the time since the band was last
+    seen of where it was (the band cannot have moved farther). depth_rel_sigma: the depth's
+    relative standard deviation (the band-width depth), for the z variance of the 6x6
+    covariance.
+    """
+
+    motion: FilterConfig = FilterConfig()
+    gate_radius_sigmas: float = 4.0
+    min_gate_radius_px: float = 30.0
+    area_factor: float = 3.0
+    reacquire_area_factor: float = 2.0
+    reacquire_speed_px_s: float = 600.0
+    confirm_frames: int = 1
+    refuse_partial: bool = True
+    depth_rel_sigma: float = 0.05
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """
+    One frame's answer.
+
+    raw: the tracker's result; filtered: the filter's estimate; status (tracked, predicted,
+    lost), confidence in [0, 1]; accepted: the raw measurement was fused; refused_reason why
+    not (empty when accepted or absent). pose_uv_angle / pose_xyz_m: what the PoseStamped
+    carries (None when lost); filtered_xyz_m and covariance_6x6 (row-major, x y z rx ry rz)
+    the PoseWithCovariance; depth_m the depth they were projected at.
+    """
+
+    t_ns: int
+    raw: TrackResult
+    filtered: FilterEstimate
+    status: str
+    confidence: float
+    accepted: bool
+    refused_reason: str = ''
+    pose_uv_angle: tuple[float, float, float] | None = None
+    pose_xyz_m: tuple[float, float, float] | None = None
+    filtered_xyz_m: tuple[float, float, float] | None = None
+    covariance_6x6: tuple[float, ...] | None = None
+    depth_m: float = math.nan
+
+
+class Estimator:
+    """Run Tracker and MotionFilter together over a sequence of frames."""
+
+    def __init__(self, tracker: Tracker, config: EstimatorConfig | None = None,
+                 keep_history: bool = False) -> None:
+        """Wrap a tracker; keep_history keeps the filter's steps for smooth()."""
+        self.tracker = tracker
+        self.config = config or EstimatorConfig()
+        self.filter = MotionFilter(self.config.motion, keep_history=keep_history)
+        self._area_px = 0.0
+        self._depth_m = tracker.config.depth_m
+        self._tentative: tuple[int, tuple[float, float, float]] | None = None
+        self._last_seen: tuple[int, float, float] | None = None
+        self._confirmed = 0
+        self._steps: list[Estimate] = []
+        self.keep_history = keep_history
+
+    def reset(self) -> None:
+        """Forget everything (tracker state, filter, size model)."""
+        self.tracker.reset()
+        self.filter.reset()
+        self._area_px = 0.0
+        self._tentative = None
+        self._last_seen = None
+        self._confirmed = 0
+
+    def _set_expectation(self, t_ns_next: int | None) -> None:
+        """Gate the tracker's next candidates on the filter's prediction (or the size alone)."""
+        c = self.config
+        pred = self.filter.predict(t_ns_next) if t_ns_next is not None else None
+        if pred is None:
+            return
+        x, p = pred
+        sigma = math.sqrt(max(p[0, 0, 0], p[1, 0, 0]))
+        radius = max(c.min_gate_radius_px, c.gate_radius_sigmas * sigma)
+        self.tracker.expect(Expectation((float(x[0, 0]), float(x[1, 0])), radius,
+                                        self._area_px, c.area_factor))
+
+    def step(self, t_ns: int, rgb: NDArray[np.uint8]) -> Estimate:
+        """Track one frame stamped t_ns and return its Estimate."""
+        c = self.config
+        f = self.filter
+        if f.gating:
+            self._set_expectation(t_ns)
+        elif not f.active and self._area_px > 0.0 and self._last_seen is not None:
+            # After a loss: only a blob of the band's size within reach of where it was.
+            t0, u0, v0 = self._last_seen
+            reach = c.min_gate_radius_px + c.reacquire_speed_px_s * max(0.0, (t_ns - t0) * 1e-9)
+            self.tracker.expect(Expectation((u0, v0), reach, self._area_px,
+                                            c.reacquire_area_factor))
+        else:
+            self.tracker.expect(None)
+        raw = self.tracker.track(rgb)
+        z = None
+        reason = ''
+        if raw.found:
+            z = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
+            if raw.partial and c.refuse_partial:
+                z, reason = None, 'partial: the band touches the image border'
+            elif self._area_px > 0.0 and not (
+                    self._area_px / c.area_factor <= raw.band_area_px
+                    <= self._area_px * c.area_factor):
+                z, reason = None, "size: the blob is not the band's size"
+        was_active = f.active
+        if z is not None and not was_active and self._area_px > 0.0:
+            reason = self._reacquire_refusal(t_ns, raw)
+            if reason:
+                z = None
+                self.tracker.forget_search_box()
+        if z is not None and not was_active:
+            # Re-acquisition (or start): a tentative track must be confirmed by the next frame.
+            if c.confirm_frames > 0 and self._area_px > 0.0:
+                if self._tentative is None or not self._confirms(t_ns, z):
+                    self._tentative = (t_ns, z)
+                    self.tracker.forget_search_box()
+                    est = f.step(t_ns, None)
+                    return self._answer(t_ns, raw, est, False, 'tentative: to be confirmed')
+            self._tentative = None
+        if z is not None and was_active:
+            passes, nis = f.gate(t_ns, z)
+            if not passes:
+                z, reason = None, f'gate: too far from the prediction (NIS {nis:.1f})'
+        est = f.step(t_ns, z)
+        accepted = z is not None and est.measured
+        if accepted:
+            self._area_px = (raw.band_area_px if self._area_px <= 0.0
+                             else 0.9 * self._area_px + 0.1 * raw.band_area_px)
+            if raw.xyz_m is not None:
+                self._depth_m = raw.xyz_m[2]
+            self._last_seen = (t_ns, raw.centroid_px[0], raw.centroid_px[1])
+        elif raw.found:
+            # Never keep searching around a refused blob.
+            self.tracker.forget_search_box()
+        return self._answer(t_ns, raw, est, accepted, reason)
+
+    def _reacquire_refusal(self, t_ns: int, raw: TrackResult) -> str:
+        """Return why a candidate after a loss is refused (empty: it may be the band)."""
+        c = self.config
+        if not (self._area_px / c.reacquire_area_factor <= raw.band_area_px
+                <= self._area_px * c.reacquire_area_factor):
+            return "reacquisition: the blob is not the band's size"
+        if self._last_seen is not None:
+            t0, u0, v0 = self._last_seen
+            reach = c.min_gate_radius_px + c.reacquire_speed_px_s * max(0.0, (t_ns - t0) * 1e-9)
+            if math.hypot(raw.centroid_px[0] - u0, raw.centroid_px[1] - v0) > reach:
+                return 'reacquisition: farther than the band can have moved'
+        return ''
+
+    def _confirms(self, t_ns: int, z: tuple[float, float, float]) -> bool:
+        assert self._tentative is not None
+        t0, z0 = self._tentative
+        dt = (t_ns - t0) * 1e-9
+        if not (0.0 < dt <= 3.0 * self.filter.config.default_dt_s):
+            return False
+        # Within the gate's minimum radius of the tentative point, and the same direction.
+        du, dv = z[0] - z0[0], z[1] - z0[1]
+        dang = abs((z[2] - z0[2] + 180.0) % 360.0 - 180.0)
+        return du * du + dv * dv <= self.config.min_gate_radius_px ** 2 and dang < 45.0
+
+    def _answer(self, t_ns: int, raw: TrackResult, est: FilterEstimate, accepted: bool,
+                reason: str) -> Estimate:
+        status = est.status
+        if status == LOST:
+            e = Estimate(t_ns=t_ns, raw=raw, filtered=est, status=LOST, confidence=0.0,
+                         accepted=False, refused_reason=reason)
+        else:
+            if status == TRACKED and accepted:
+                pose = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
+                pose_xyz = raw.xyz_m
+            else:
+                u, v = est.position_px
+                pose = (u, v, est.angle_deg)
+                pose_xyz = self.tracker.position_m(u, v, self._depth_m)
+            fxyz, cov = self.filtered_pose(est, self._depth_m)
+            e = Estimate(t_ns=t_ns, raw=raw, filtered=est, status=status,
+                         confidence=est.confidence, accepted=accepted, refused_reason=reason,
+                         pose_uv_angle=pose, pose_xyz_m=pose_xyz, filtered_xyz_m=fxyz,
+                         covariance_6x6=cov, depth_m=self._depth_m)
+        if self.keep_history:
+            self._steps.append(e)
+        return e
+
+    def filtered_pose(self, est: FilterEstimate, depth_m: float
+                      ) -> tuple[tuple[float, float, float] | None, tuple[float, ...] | None]:
+        """Return the filtered position (m) at depth_m and its 6x6 covariance (row-major)."""
+        if est.state is None or est.covariance is None:
+            return None, None
+        u, v = est.position_px
+        xyz = self.tracker.position_m(u, v, depth_m)
+        k = self.tracker.camera_matrix
+        if xyz is None or k is None:
+            return xyz, None
+        z = xyz[2]
+        cov = np.zeros((6, 6))
+        su2, sv2, sa2 = (float(est.covariance[i, 0, 0]) for i in range(3))
+        cov[0, 0] = su2 * (z / k[0, 0]) ** 2
+        cov[1, 1] = sv2 * (z / k[1, 1]) ** 2
+        cov[2, 2] = (self.config.depth_rel_sigma * z) ** 2
+        cov[3, 3] = cov[4, 4] = UNMEASURED_ROTATION_VAR
+        cov[5, 5] = sa2 * (math.pi / 180.0) ** 2
+        return xyz, tuple(float(c) for c in cov.ravel())
+
+    def smoothed(self) -> list[Estimate]:
+        """
+        Return every kept step again with the RTS-smoothed filter estimates.
+
+        Needs keep_history; the statuses are the forward pass's, the poses the smoothed ones.
+        """
+        smooth = rts_smooth(self.filter.history, self.config.motion.measurement_sigma[0])
+        out = []
+        for e, s in zip(self._steps, smooth):
+            if e.status == LOST or s.state is None:
+                out.append(e)
+                continue
+            u, v = s.position_px
+            fxyz, cov = self.filtered_pose(s, e.depth_m)
+            out.append(Estimate(t_ns=e.t_ns, raw=e.raw, filtered=s, status=e.status,
+                                confidence=s.confidence, accepted=e.accepted,
+                                refused_reason=e.refused_reason,
+                                pose_uv_angle=(u, v, s.angle_deg), pose_xyz_m=fxyz,
+                                filtered_xyz_m=fxyz, covariance_6x6=cov, depth_m=e.depth_m))
+        return out
+
+
+__all__ = ['Estimate', 'Estimator', 'EstimatorConfig', 'LOST', 'PREDICTED', 'TRACKED']
