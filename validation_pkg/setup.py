@@ -29,6 +29,7 @@ setup(
             'score_bag = validation_pkg.scoring.score_cli:main',
             'calibrate_tracker = validation_pkg.calibration.calibrate_cli:main',
             'paper_table1 = validation_pkg.experiments.table1_cli:main',
+            'run_matrix = validation_pkg.matrix.matrix_cli:main',
             'register_camera = validation_pkg.registration.register_cli:main',
         ],
     },

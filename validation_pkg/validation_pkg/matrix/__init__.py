@@ -1,0 +1,1 @@
+"""The robustness matrix: every scenario with every method, scored against stated targets."""
