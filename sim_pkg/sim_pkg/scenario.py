@@ -15,8 +15,12 @@ from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO
 from common_pkg.errors import YamlInputError
 from common_pkg.yaml_io import load_yaml
 from sim_pkg import dh
+from sim_pkg.camera_effects import CameraEffects
 from sim_pkg.errors import ScenarioError, TrajectoryError
 from sim_pkg.model_files import scenario_path
+from sim_pkg.scene_config import (EcmMotion, LightSpec, MaterialsConfig, parse_ecm_motion,
+                                  parse_light, parse_materials, parse_scene, SceneConfig)
+from sim_pkg.scene_generator import SCENE_OBJECT_SLOTS
 from sim_pkg.trajectories import params_from_dict, PRESET_PARAMS, SutureParams
 
 MAX_IMAGE_SIDE_PX = 4096
@@ -25,12 +29,13 @@ MAX_RATE_HZ = 1000.0
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """The ECM camera: image size, vertical field of view, frame rate."""
+    """The ECM camera: image size, vertical field of view, frame rate, image formation."""
 
     width: int = 640
     height: int = 480
     fovy_deg: float = 60.0
     rate_hz: float = 30.0
+    effects: CameraEffects = field(default_factory=CameraEffects)
 
 
 @dataclass(frozen=True)
@@ -41,6 +46,7 @@ class EcmConfig:
     pitch: float = 0.0
     insertion: float = 0.05
     roll: float = 0.0
+    motion: EcmMotion = field(default_factory=EcmMotion)
 
     def as_dict(self) -> dict[str, float]:
         """Return the joint values by dVRK name."""
@@ -58,6 +64,11 @@ class LightingConfig:
     scope_light_diffuse: float = 0.55
     # off by default: shadows are about 4/5 of the render time on software GL
     shadows: bool = False
+    # the endoscope's light (at the camera, along its axis), the overhead light and the side
+    # light (off unless enabled): colour, intensity, position, falloff, shadows
+    scope_light: LightSpec = field(default_factory=LightSpec)
+    overhead_light: LightSpec = field(default_factory=LightSpec)
+    side_light: LightSpec = field(default_factory=LightSpec)
 
 
 @dataclass(frozen=True)
@@ -81,6 +92,8 @@ class Scenario:
     lighting: LightingConfig = field(default_factory=LightingConfig)
     band_rgb: tuple[float, float, float] = DEFAULT_BAND_RGB
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    materials: MaterialsConfig = field(default_factory=MaterialsConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
     source: str = '<defaults>'
 
     def with_overrides(self, **changes: Any) -> 'Scenario':
@@ -127,22 +140,79 @@ def _mapping(value: Any, key: str, where: str, allowed: set[str]) -> dict[str, A
     return value
 
 
+CAMERA_GEOMETRY_KEYS = {'width', 'height', 'fovy_deg', 'rate_hz'}
+CAMERA_EFFECT_KEYS = {'exposure_time_s', 'exposure', 'gain', 'full_well_e', 'read_noise_e',
+                      'gamma', 'white_balance', 'vignetting', 'distortion', 'defocus_radius_px',
+                      'jpeg_quality', 'drop_probability'}
+
+
+def _numbers(value: Any, n: int, key: str, where: str, lo: float,
+             hi: float) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ScenarioError(f'{where}: {key} must be a list of {n} numbers in [{lo}, {hi}], '
+                            f'got {value!r}')
+    return tuple(_number(v, key, where, lo, hi) for v in value)
+
+
+def _camera_effects(d: dict[str, Any], rate_hz: float, where: str) -> CameraEffects:
+    base = CameraEffects()
+    exposure_time_s = _number(d.get('exposure_time_s', base.exposure_time_s),
+                              'camera.exposure_time_s', where, 0.0, 1.0 / rate_hz)
+    full_well_e = _number(d.get('full_well_e', base.full_well_e), 'camera.full_well_e', where,
+                          0.0, 1e7)
+    read_noise_e = _number(d.get('read_noise_e', base.read_noise_e), 'camera.read_noise_e',
+                           where, 0.0, 1e5)
+    if read_noise_e > 0.0 and full_well_e == 0.0:
+        raise ScenarioError(f'{where}: camera.read_noise_e needs camera.full_well_e > 0 '
+                            f'(electrons per full scale)')
+    if 0.0 < full_well_e < 1.0:
+        raise ScenarioError(f'{where}: camera.full_well_e = {full_well_e!r} must be 0 (no '
+                            f'noise) or at least 1 electron')
+    gamma_raw = d.get('gamma', 'srgb')
+    gamma = (None if gamma_raw == 'srgb'
+             else _number(gamma_raw, 'camera.gamma (or srgb)', where, 1.0, 4.0))
+    jpeg_quality = _integer(d.get('jpeg_quality', base.jpeg_quality), 'camera.jpeg_quality',
+                            where, 0, 100)
+    return CameraEffects(
+        exposure_time_s=exposure_time_s,
+        exposure=_number(d.get('exposure', base.exposure), 'camera.exposure', where, 0.0,
+                         100.0),
+        gain=_number(d.get('gain', base.gain), 'camera.gain', where, 0.0, 100.0),
+        full_well_e=full_well_e,
+        read_noise_e=read_noise_e,
+        gamma=gamma,
+        white_balance=_numbers(d.get('white_balance', list(base.white_balance)), 3,
+                               'camera.white_balance', where, 0.0, 10.0),
+        vignetting=_number(d.get('vignetting', base.vignetting), 'camera.vignetting', where,
+                           0.0, 1.0),
+        distortion=_numbers(d.get('distortion', list(base.distortion)), 5, 'camera.distortion',
+                            where, -10.0, 10.0),
+        defocus_radius_px=_number(d.get('defocus_radius_px', base.defocus_radius_px),
+                                  'camera.defocus_radius_px', where, 0.0, 50.0),
+        jpeg_quality=jpeg_quality,
+        drop_probability=_number(d.get('drop_probability', base.drop_probability),
+                                 'camera.drop_probability', where, 0.0, 1.0),
+    )
+
+
 def _camera(raw: Any, where: str) -> CameraConfig:
-    d = _mapping(raw, 'camera', where, {'width', 'height', 'fovy_deg', 'rate_hz'})
+    d = _mapping(raw, 'camera', where, CAMERA_GEOMETRY_KEYS | CAMERA_EFFECT_KEYS)
     base = CameraConfig()
+    rate_hz = _number(d.get('rate_hz', base.rate_hz), 'camera.rate_hz', where, 0.0,
+                      MAX_RATE_HZ, lo_open=True)
     return CameraConfig(
         width=_integer(d.get('width', base.width), 'camera.width', where, 1, MAX_IMAGE_SIDE_PX),
         height=_integer(d.get('height', base.height), 'camera.height', where, 1,
                         MAX_IMAGE_SIDE_PX),
         fovy_deg=_number(d.get('fovy_deg', base.fovy_deg), 'camera.fovy_deg', where, 1.0,
                          170.0),
-        rate_hz=_number(d.get('rate_hz', base.rate_hz), 'camera.rate_hz', where, 0.0,
-                        MAX_RATE_HZ, lo_open=True),
+        rate_hz=rate_hz,
+        effects=_camera_effects(d, rate_hz, where),
     )
 
 
 def _ecm(raw: Any, where: str) -> EcmConfig:
-    d = _mapping(raw, 'ecm', where, {'joint_positions'})
+    d = _mapping(raw, 'ecm', where, {'joint_positions', 'motion'})
     j = _mapping(d.get('joint_positions'), 'ecm.joint_positions', where,
                  {'yaw', 'pitch', 'insertion', 'roll'})
     base = EcmConfig().as_dict()
@@ -151,12 +221,21 @@ def _ecm(raw: Any, where: str) -> EcmConfig:
         values[joint.name] = _number(j.get(joint.name, base[joint.name]),
                                      f'ecm.joint_positions.{joint.name}', where,
                                      joint.q_min, joint.q_max)
-    return EcmConfig(**values)
+    motion = parse_ecm_motion(d.get('motion'), where)
+    for joint, amplitude in zip(dh.ECM_JOINTS, motion.amplitude):
+        q0 = values[joint.name]
+        # q0 + A (sin - sin p) spans at most 2 |A| on either side; checked on that bound
+        if q0 - 2.0 * abs(amplitude) < joint.q_min or q0 + 2.0 * abs(amplitude) > joint.q_max:
+            raise ScenarioError(f'{where}: ecm.motion.amplitude.{joint.name} = {amplitude!r} '
+                                f'takes the joint from {q0!r} beyond its range '
+                                f'[{joint.q_min}, {joint.q_max}] (bound: q0 +- 2 |A|)')
+    return EcmConfig(**values, motion=motion)
 
 
 def _lighting(raw: Any, where: str) -> LightingConfig:
     names = ('headlight_ambient', 'headlight_diffuse', 'overhead_diffuse', 'scope_light_diffuse')
-    d = _mapping(raw, 'lighting', where, set(names) | {'shadows'})
+    lights = ('scope_light', 'overhead_light', 'side_light')
+    d = _mapping(raw, 'lighting', where, set(names) | {'shadows'} | set(lights))
     base = LightingConfig()
     values: dict[str, Any] = {n: _number(d.get(n, getattr(base, n)), f'lighting.{n}', where,
                                          0.0, 1.0) for n in names}
@@ -165,6 +244,13 @@ def _lighting(raw: Any, where: str) -> LightingConfig:
         raise ScenarioError(f'{where}: lighting.shadows must be true or false, got '
                             f'{shadows!r}')
     values['shadows'] = shadows
+    for light in lights:
+        # the scope light sits at the lens: colour, intensity and falloff, not its place
+        values[light] = parse_light(d.get(light), f'lighting.{light}', where,
+                                    movable=light != 'scope_light')
+    if values['scope_light'].enabled is not None or values['overhead_light'].enabled is not None:
+        raise ScenarioError(f'{where}: lighting.*.enabled is for the side_light only (dim the '
+                            'others with intensity 0)')
     return LightingConfig(**values)
 
 
@@ -194,7 +280,7 @@ def _trajectory(raw: Any, where: str) -> TrajectoryConfig:
 
 
 TOP_KEYS = {'name', 'description', 'duration_s', 'seed', 'camera', 'ecm', 'lighting',
-            'instrument', 'trajectory'}
+            'instrument', 'trajectory', 'materials', 'scene'}
 
 
 def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
@@ -219,6 +305,8 @@ def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
         band_rgb=parse_band_rgb(instrument.get('band_rgb', list(DEFAULT_BAND_RGB)),
                                 'instrument.band_rgb', where),
         trajectory=_trajectory(d.get('trajectory'), where),
+        materials=parse_materials(d.get('materials'), where),
+        scene=parse_scene(d.get('scene'), where, SCENE_OBJECT_SLOTS),
         source=where,
     )
 

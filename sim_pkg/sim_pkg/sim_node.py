@@ -3,7 +3,8 @@ sim_node: steps the MuJoCo scene, renders the ECM camera, publishes what a dVRK 
 
 Every frame (sim time advances exactly one frame period per frame) it publishes, in order,
 /clock, /PSM1/measured_js, /PSM1/jaw/measured_js, /ECM/measured_js,
-/ECM/camera/camera_info and /ECM/camera/image_raw, all with the frame's stamp (with
+/ECM/camera/camera_info and /ECM/camera/image_raw (then, with ``publish_marker_mask``,
+/PSM1/truth/marker_mask), all with the frame's stamp (with
 ``publish_dvrk_topics``, /PSM1/measured_cp and /PSM1/setpoint_js after the ECM's joints).
 Pacing runs on the steady clock, so the node never waits on its own /clock.
 """
@@ -15,7 +16,8 @@ import time
 from builtin_interfaces.msg import Time
 from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ECM_JS_TOPIC,
                                  IMAGE_TOPIC, OPTICAL_FRAME, PSM_JAW_JS_TOPIC, PSM_JS_TOPIC,
-                                 PSM_MEASURED_CP_TOPIC, PSM_SETPOINT_JS_TOPIC)
+                                 PSM_MEASURED_CP_TOPIC, PSM_SETPOINT_JS_TOPIC,
+                                 TRUTH_MARKER_MASK_TOPIC)
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import ns_to_stamp
@@ -60,7 +62,7 @@ class SimNode(Node):
         warn_unknown_parameters(self)
         refuse_parameter_changes(self, [p.name for p in PARAMETERS])
         self.scenario = load_config_scenario(self.config)
-        self.sim = Simulator(self.scenario)
+        self.sim = Simulator(self.scenario, marker_mask=self.config.publish_marker_mask)
         self.n_frames = self.sim.frames_for_duration(self.scenario.duration_s)
         self.finished = Future()
         self.exit_code = 0
@@ -73,6 +75,9 @@ class SimNode(Node):
         self.pub_ecm = self.create_publisher(JointState, ECM_JS_TOPIC, RELIABLE_DEEP)
         self.pub_info = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, RELIABLE_DEEP)
         self.pub_image = self.create_publisher(Image, IMAGE_TOPIC, qos_profile_sensor_data)
+        # the visibility truth: reliable and deep like the other truths the scorer needs
+        self.pub_mask = self.create_publisher(Image, TRUTH_MARKER_MASK_TOPIC, RELIABLE_DEEP) \
+            if self.config.publish_marker_mask else None
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._dvrk_pubs = self._dvrk_publishers() if self.config.publish_dvrk_topics else None
         self._info_template = self._camera_info()
@@ -102,8 +107,9 @@ class SimNode(Node):
         msg = CameraInfo()
         msg.header.frame_id = OPTICAL_FRAME
         msg.width, msg.height = self.sim.width, self.sim.height
+        # the published image is distorted by the scenario's lens (zeros: the ideal pinhole)
         msg.distortion_model = 'plumb_bob'
-        msg.d = [0.0] * 5
+        msg.d = [float(c) for c in self.scenario.camera.effects.distortion]
         msg.k = [float(v) for v in k.reshape(-1)]
         msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
         msg.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
@@ -136,6 +142,9 @@ class SimNode(Node):
         self.pub_ecm.publish(self._joint_state(stamp, frame, ECM_PREFIX, ECM_DVRK_NAMES))
         if self._dvrk_pubs is not None:
             self._publish_dvrk(stamp, frame)
+        if frame.dropped:  # the camera lost this frame: neither image nor its camera info
+            self.get_logger().debug(f'frame {frame.index} dropped by the camera')
+            return
         info = self._info_template
         info.header.stamp = stamp
         self.pub_info.publish(info)
@@ -148,6 +157,15 @@ class SimNode(Node):
         img.step = 3 * img.width
         img.data = frame.rgb.tobytes()
         self.pub_image.publish(img)
+        if self.pub_mask is not None and frame.marker_mask is not None:
+            mask = Image()
+            mask.header = img.header  # the image's stamp and optical frame
+            mask.height, mask.width = frame.marker_mask.shape
+            mask.encoding = 'mono8'
+            mask.is_bigendian = 0
+            mask.step = mask.width
+            mask.data = frame.marker_mask.tobytes()
+            self.pub_mask.publish(mask)
 
     # --- timers ------------------------------------------------------------------------
     def _on_start(self) -> None:
@@ -190,7 +208,8 @@ class SimNode(Node):
         waited = time.monotonic() - self._done_at
         if waited < self.config.linger_s:
             return
-        reliable = (self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm, self.pub_info)
+        reliable = (self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm, self.pub_info) \
+            + ((self.pub_mask,) if self.pub_mask is not None else ())
         pending = [p.topic_name for p in reliable
                    if not p.wait_for_all_acked(Duration(seconds=0))]
         if pending and waited < max(self.config.ack_timeout_s, self.config.linger_s):
@@ -227,7 +246,8 @@ class SimNode(Node):
         self.stats.record(frame.t_ns * 1e-9, frame.render_s, publish_s)
         if frame.index >= self.n_frames:
             self.get_logger().info(f'published {frame.index} frames '
-                                   f'({frame.t_ns * 1e-9:.3f} s sim time): done')
+                                   f'({frame.t_ns * 1e-9:.3f} s sim time, '
+                                   f'{self.sim.frames_dropped} images dropped): done')
             self._finish()
 
     def _on_diagnostics(self) -> None:
@@ -241,6 +261,7 @@ class SimNode(Node):
                          f'{s.real_time_factor:.2f}'
         values = {
             'frames_published': s.frames_total, 'frames_total': self.n_frames,
+            'frames_dropped': self.sim.frames_dropped,
             'fps': f'{s.fps:.2f}', 'render_ms_mean': f'{s.render_ms_mean:.2f}',
             'render_ms_max': f'{s.render_ms_max:.2f}',
             'publish_ms_mean': f'{s.publish_ms_mean:.2f}',

@@ -18,10 +18,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from sim_pkg import dh
+from sim_pkg.camera_effects import (CameraPipeline, decode_rgb8, distortion_source_map,
+                                    frame_dropped, subframe_steps)
 from sim_pkg.errors import ModelError, ParameterError, RenderError
+from sim_pkg.marker_mask import MarkerMaskRenderer
 from sim_pkg.model_files import scene_model_path
 from sim_pkg.scenario import Scenario
-from sim_pkg.trajectories import make_trajectory, PSM_COMMAND_JOINTS
+from sim_pkg.scene_conditions import SceneConditions
+from sim_pkg.trajectories import EcmTrajectory, make_trajectory, PSM_COMMAND_JOINTS
 
 PSM_PREFIX = f'{PSM}_'
 ECM_PREFIX = f'{ECM}_'
@@ -43,6 +47,10 @@ class SimFrame:
     joint_velocities: dict[str, float]
     joint_commands: dict[str, float]  # PSM commands at t_ns
     render_s: float  # wall time spent rendering this frame
+    dropped: bool = False  # the camera dropped this frame: no image (rgb None)
+    # the band's visibility truth (H x W mono8: 255 visible, 128 hidden, 0 elsewhere), when
+    # the simulator was made with marker_mask=True and the frame was rendered; else None
+    marker_mask: NDArray[np.uint8] | None = None
 
 
 def camera_matrix(width: int, height: int, fovy_deg: float) -> NDArray[np.float64]:
@@ -66,11 +74,14 @@ class Simulator:
     """MuJoCo scene driven by a scenario; step() returns one SimFrame."""
 
     def __init__(self, scenario: Scenario, model_path: Path | None = None,
-                 render: bool = True) -> None:
+                 render: bool = True, camera_effects: bool = True,
+                 marker_mask: bool = False) -> None:
         """
         Load the model, apply the scenario, set the arm on its trajectory at t = 0.
 
         :param render: create the off-screen renderer (False: physics only, rgb is None).
+        :param camera_effects: apply the scenario's camera effects (False: the plain render).
+        :param marker_mask: also render the band's visibility mask of every rendered frame.
         """
         self.scenario = scenario
         cam = scenario.camera
@@ -105,16 +116,26 @@ class Simulator:
         self._dadr = np.array([m.jnt_dofadr[i] for i in range(m.njnt)])
         m.cam_fovy[self._cam_id] = cam.fovy_deg
         m.geom_rgba[band_id, :3] = scenario.band_rgb
+        self._band_id = band_id
         self._apply_lighting()
+        # lights, materials, texture, fog, scene objects: before the renderer uploads textures
+        self.conditions = SceneConditions(m, scenario)
         self.trajectory = make_trajectory(scenario.trajectory.preset,
                                           scenario.trajectory.params, scenario.seed)
         self._ecm_q = np.array([scenario.ecm.as_dict()[j.name] for j in dh.ECM_JOINTS])
+        motion = scenario.ecm.motion
+        self.ecm_trajectory = EcmTrajectory(self._ecm_q, motion.amplitude, motion.period_s,
+                                            motion.phase_deg, motion.ramp_s, motion.speed) \
+            if motion.moving else None
         self.frame_index = 0
         self._reset_state()
+        self._setup_camera_effects(camera_effects)
         self._renderer: mujoco.Renderer | None = None
         self._rgb_buffer: NDArray[np.uint8] | None = None
+        self._mask: MarkerMaskRenderer | None = None
         if render:
             self._make_renderer()
+            self._make_mask_renderer(marker_mask)
 
     # --- set-up ------------------------------------------------------------------------
     def _apply_lighting(self) -> None:
@@ -126,16 +147,116 @@ class Simulator:
         m.light_castshadow[overhead] = light.shadows
         m.light_diffuse[m.light('ECM_scope_light').id] = light.scope_light_diffuse
 
+    def _make_mask_renderer(self, enabled: bool) -> None:
+        """Set up the visibility mask: at the image's size, through the same lens."""
+        for renderer in (self._renderer, self._ideal_renderer):
+            if renderer is not None:
+                self.conditions.configure_scene(renderer.scene)
+        if not enabled:
+            return
+        source_map = None
+        effects = self.scenario.camera.effects
+        if self._camera is not None and effects.distortion_on:
+            # the published image is distorted: the mask goes through the same map (nearest)
+            source_map = distortion_source_map(self.K, effects.distortion, self.width,
+                                               self.height)
+            source_map = source_map + np.array(self._camera.margin_px, dtype=np.float64)
+        ideal = self._ideal_renderer is not None
+        self._mask = MarkerMaskRenderer(
+            self._ideal_renderer if ideal else self._renderer, self._cam_id, self._band_id,
+            model=self.model, fovy_deg=self._ideal_fovy_deg if ideal else None,
+            source_map=source_map)
+
+    def render_marker_mask(self) -> NDArray[np.uint8]:
+        """Return the band's visibility mask of the current state (H x W mono8)."""
+        if self._mask is None:
+            raise RenderError('the simulator was created without marker_mask (or rendering)')
+        return self._mask.render(self.data)
+
     def _make_renderer(self) -> None:
         m = self.model
-        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
-        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
+        width, height = self.width, self.height
+        if self._camera is not None:
+            width, height = self._camera.render_size  # larger when distortion needs a margin
+        m.vis.global_.offwidth = max(m.vis.global_.offwidth, width)
+        m.vis.global_.offheight = max(m.vis.global_.offheight, height)
         try:
             self._renderer = mujoco.Renderer(m, height=self.height, width=self.width)
+            if (width, height) != (self.width, self.height):
+                self._ideal_renderer = mujoco.Renderer(m, height=height, width=width)
         except Exception as exc:  # mujoco raises several types for GL set-up failures
             raise RenderError(f'cannot create the off-screen renderer (MUJOCO_GL='
                               f'{os.environ.get("MUJOCO_GL")}): {exc}') from exc
         self._rgb_buffer = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._ideal_buffer = np.empty((height, width, 3), dtype=np.uint8)
+        # the same focal length over the larger render: its field of view is wider
+        self._ideal_fovy_deg = math.degrees(2.0 * math.atan(0.5 * height / self.K[1, 1]))
+
+    # --- camera effects (sim_pkg.camera_effects): the render becomes the published image --
+    def _setup_camera_effects(self, enabled: bool) -> None:
+        """Build the camera pipeline when the scenario asks for any camera effect."""
+        sc = self.scenario
+        effects = sc.camera.effects
+        self._camera: CameraPipeline | None = None
+        self._ideal_renderer: mujoco.Renderer | None = None
+        self._blur_steps: frozenset[int] = frozenset()
+        self._capture_steps: frozenset[int] = frozenset()
+        self._blur_sum: NDArray[np.float32] | None = None
+        self._subframe_s = 0.0
+        self.frames_dropped = 0
+        if not (enabled and effects.image_effects_on):
+            return
+        try:
+            self._camera = CameraPipeline(effects, self.K, self.width, self.height, sc.seed)
+        except ValueError as exc:  # only the distortion can be refused here
+            raise ParameterError(f'{sc.source}: camera.distortion {list(effects.distortion)}: '
+                                 f'{exc}') from None
+        # the last step of the window is the frame instant, rendered by step() itself
+        steps = subframe_steps(effects.exposure_time_s, self.model.opt.timestep,
+                               self.n_substeps)
+        self._blur_steps = frozenset(steps[:-1])
+        if self._blur_steps:
+            self._blur_data = mujoco.MjData(self.model)
+            self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
+            self._state = np.empty(mujoco.mj_stateSize(self.model, self._state_spec))
+
+    def _render_ideal(self, data: mujoco.MjData) -> NDArray[np.uint8]:
+        """Render the ideal pinhole image of data (with the distortion margin, if any)."""
+        if self._ideal_renderer is None:
+            self._renderer.update_scene(data, camera=self._cam_id)
+            return self._renderer.render(out=self._rgb_buffer)
+        m = self.model
+        fovy_deg = float(m.cam_fovy[self._cam_id])
+        m.cam_fovy[self._cam_id] = self._ideal_fovy_deg
+        try:
+            self._ideal_renderer.update_scene(data, camera=self._cam_id)
+        finally:
+            m.cam_fovy[self._cam_id] = fovy_deg
+        return self._ideal_renderer.render(out=self._ideal_buffer)
+
+    def _add_subframe(self) -> None:
+        """
+        Add the state just stepped to the exposure's sum in linear light.
+
+        The render uses a copy of the state, so the physics goes on exactly as without blur.
+        """
+        start = time.perf_counter()
+        m, scratch = self.model, self._blur_data
+        mujoco.mj_getState(m, self.data, self._state, self._state_spec)
+        mujoco.mj_setState(m, scratch, self._state, self._state_spec)
+        mujoco.mj_forward(m, scratch)
+        linear = decode_rgb8(self._render_ideal(scratch))
+        self._blur_sum = linear if self._blur_sum is None else self._blur_sum + linear
+        self._subframe_s += time.perf_counter() - start
+
+    def _render_published(self) -> tuple[NDArray[np.uint8], float]:
+        """Render the frame instant, average the exposure's sub-frames, post-process."""
+        start = time.perf_counter()
+        linear = decode_rgb8(self._render_ideal(self.data))
+        if self._blur_sum is not None:
+            linear = (self._blur_sum + linear) * np.float32(1.0 / (len(self._blur_steps) + 1))
+        rgb = self._camera.process(linear, self.frame_index)
+        return rgb, time.perf_counter() - start + self._subframe_s
 
     def _reset_state(self) -> None:
         d = self.data
@@ -146,6 +267,7 @@ class Simulator:
         d.ctrl[self._psm_act] = q0
         d.ctrl[self._ecm_act] = self._ecm_q
         mujoco.mj_forward(self.model, d)
+        self.conditions.update(d, 0.0)
 
     # --- running -----------------------------------------------------------------------
     @property
@@ -165,14 +287,21 @@ class Simulator:
         # commands at the end of each substep: the servo aims at where the arm must be next
         t_sub = t0 + dt * np.arange(1, self.n_substeps + 1)
         commands = self.trajectory(t_sub)
+        ecm_commands = None if self.ecm_trajectory is None else self.ecm_trajectory(t_sub)
         for k in range(self.n_substeps):
             d.ctrl[self._psm_act] = commands[k]
+            if ecm_commands is not None:
+                d.ctrl[self._ecm_act] = ecm_commands[k]
             mujoco.mj_step(m, d)
+            if k in self._capture_steps:  # motion blur: a sub-frame of the exposure
+                self.conditions.update(d, float(t_sub[k]))  # the objects move within it too
+                self._add_subframe()
         self.frame_index += 1
         d.time = self.frame_index / self.rate_hz  # no float drift over long runs
         # mj_step leaves poses of the state before its last integration: recompute them so
         # the rendered image, the site poses and the reported joint state are one instant
         mujoco.mj_forward(m, d)
+        self.conditions.update(d, self.frame_index / self.rate_hz)
         self._last_command = commands[-1]
 
     def render(self) -> tuple[NDArray[np.uint8], float]:
@@ -193,15 +322,26 @@ class Simulator:
 
     def step(self, render: bool = True) -> SimFrame:
         """Advance one frame period, then render (unless render is False) and return it."""
+        sc = self.scenario
+        dropped = frame_dropped(sc.seed, self.frame_index + 1,
+                                sc.camera.effects.drop_probability)
+        rendering = render and not dropped and self._renderer is not None
+        self._capture_steps = self._blur_steps if rendering else frozenset()
+        self._blur_sum, self._subframe_s = None, 0.0
         self.advance()
         positions, velocities = self.joint_state()
-        rgb, render_s = (None, 0.0)
-        if render and self._renderer is not None:
-            rgb, render_s = self.render()
+        rgb, render_s, mask = (None, 0.0, None)
+        if dropped:
+            self.frames_dropped += 1
+        elif rendering:
+            rgb, render_s = self.render() if self._camera is None else self._render_published()
+            if self._mask is not None:
+                # the mask at the frame instant (the end of a motion-blurred exposure)
+                mask = self._mask.render(self.data)
         return SimFrame(index=self.frame_index, t_ns=self.time_ns(self.frame_index), rgb=rgb,
                         joint_positions=positions, joint_velocities=velocities,
                         joint_commands=dict(zip(PSM_JOINT_NAMES, self._last_command.tolist())),
-                        render_s=render_s)
+                        render_s=render_s, dropped=dropped, marker_mask=mask)
 
     def frames_for_duration(self, duration_s: float) -> int:
         """Return how many frames fit in duration_s of sim time."""
@@ -225,6 +365,9 @@ class Simulator:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._ideal_renderer is not None:
+            self._ideal_renderer.close()
+            self._ideal_renderer = None
 
     def __enter__(self) -> 'Simulator':
         """Return self."""

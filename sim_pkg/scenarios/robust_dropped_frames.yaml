@@ -1,0 +1,26 @@
+# Robustness scenario, camera family: the default suture motion, 12 s.
+name: robust_dropped_frames
+description: A camera link that loses 10 % of the images (the joint states keep coming).
+duration_s: 12.0
+seed: 1
+camera:
+  width: 640
+  height: 480
+  fovy_deg: 60.0
+  rate_hz: 30.0
+  drop_probability: 0.1
+ecm:
+  joint_positions: {yaw: 0.0, pitch: 0.0, insertion: 0.05, roll: 0.0}
+lighting:
+  headlight_ambient: 0.25
+  headlight_diffuse: 0.25
+  overhead_diffuse: 0.45
+  scope_light_diffuse: 0.55
+  shadows: false
+instrument:
+  band_rgb: [0.0, 0.8, 0.1]
+trajectory:
+  preset: suture
+  params:
+    speed: 1.0
+    jitter_rad: 0.02

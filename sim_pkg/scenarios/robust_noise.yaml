@@ -1,0 +1,30 @@
+# Robustness scenario, camera family: the default suture motion, 12 s.
+name: robust_noise
+description: Sensor noise of a small endoscope sensor in dim light; an eighth of the exposure made
+  up by 8x gain, so that shot and read noise show (about 7 grey levels sigma on the tissue).
+duration_s: 12.0
+seed: 1
+camera:
+  width: 640
+  height: 480
+  fovy_deg: 60.0
+  rate_hz: 30.0
+  exposure: 0.125
+  gain: 8.0
+  full_well_e: 4000
+  read_noise_e: 6.0
+ecm:
+  joint_positions: {yaw: 0.0, pitch: 0.0, insertion: 0.05, roll: 0.0}
+lighting:
+  headlight_ambient: 0.25
+  headlight_diffuse: 0.25
+  overhead_diffuse: 0.45
+  scope_light_diffuse: 0.55
+  shadows: false
+instrument:
+  band_rgb: [0.0, 0.8, 0.1]
+trajectory:
+  preset: suture
+  params:
+    speed: 1.0
+    jitter_rad: 0.02
