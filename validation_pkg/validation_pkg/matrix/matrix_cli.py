@@ -12,15 +12,15 @@ from common_pkg.cli import run_cli
 from sim_pkg.errors import SimError
 from sim_pkg.model_files import scenario_path
 from validation_pkg.errors import ValidationError
-from validation_pkg.matrix.runner import (check_methods, discover_scenarios, FULL_DURATION_S,
-                                          MatrixOptions, MatrixRunner, METHODS, QUICK_DURATION_S,
-                                          quick_scenarios)
+from validation_pkg.matrix.runner import (check_methods, discover_scenarios, DOMAIN_RANGE,
+                                          FULL_DURATION_S, MatrixOptions, MatrixRunner, METHODS,
+                                          QUICK_DURATION_S, quick_scenarios)
 
 PROG = 'run_matrix'
-# ROS domains of the matrix's pipelines, one per job: below run_pipeline's own default range
-# and above the ones the test suite hands out.
-DOMAIN_BASE = 200
 MAX_JOBS = 8
+# Two pipelines at a time: each spends much of its wall time starting and stopping (DDS
+# discovery, imports), which the other one fills on 2 cores.
+DEFAULT_JOBS = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,9 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
                              'every robust_* scenario, hard)')
     parser.add_argument('--methods', default=','.join(METHODS), metavar='M,N',
                         help=f'comma-separated methods of {", ".join(METHODS)} (default: both)')
-    parser.add_argument('--jobs', type=int, default=1, metavar='N',
+    parser.add_argument('--jobs', type=int, default=DEFAULT_JOBS, metavar='N',
                         help='pipelines run at the same time, each in its own ROS domain '
-                             f'(default 1; at most {MAX_JOBS})')
+                             f'(default {DEFAULT_JOBS}; at most {MAX_JOBS})')
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help=f'sim time per scenario (default {FULL_DURATION_S:g} s, '
                              f'{QUICK_DURATION_S:g} s with --quick)')
@@ -79,10 +79,10 @@ def _options(args: argparse.Namespace, argv: list[str]) -> MatrixOptions:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ValidationError(f'cannot create {out}: {err.strerror or err}') from None
-    base = DOMAIN_BASE + (os.getpid() % 2) * MAX_JOBS
+    # Two matrices at once start far apart in the domain range (by process id).
+    start = DOMAIN_RANGE.start + (os.getpid() * 37) % len(DOMAIN_RANGE)
     return MatrixOptions(scenarios=tuple(scenarios), methods=methods, duration_s=duration,
-                         out_dir=out, jobs=args.jobs,
-                         domain_ids=tuple(base + i for i in range(args.jobs)),
+                         out_dir=out, jobs=args.jobs, domain_start=start,
                          command=' '.join([PROG] + [shlex.quote(a) for a in argv]))
 
 
@@ -100,10 +100,12 @@ def main(argv: list[str] | None = None) -> int:
         progress(f'run_matrix: {len(options.scenarios)} scenarios x {len(options.methods)} '
                  f'methods, {options.duration_s:g} s each, {options.jobs} job(s) -> '
                  f'{options.out_dir}')
-        cells = MatrixRunner(options, progress).run()
+        runner = MatrixRunner(options, progress)
+        cells = runner.run()
         passed = sum(c.passed for c in cells)
-        print(f'run_matrix: {passed} of {len(cells)} cells meet every target; '
-              f'{options.out_dir / "matrix.md"}, {options.out_dir / "matrix.png"}')
+        print(f'run_matrix: {passed} of {len(cells)} cells meet every target in '
+              f'{runner.settings()["wall_s"]:.0f} s; {options.out_dir / "matrix.md"}, '
+              f'{options.out_dir / "matrix.png"}')
         return 0
 
     return run_cli(build_parser(), run, argv, distribution='validation_pkg')

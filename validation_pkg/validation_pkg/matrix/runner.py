@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 import os
 from pathlib import Path
-import queue
+import shutil
 import signal
 import subprocess
 import sys
@@ -38,12 +38,19 @@ METHODS = ('fast', 'paper')
 BASELINE_SCENARIO = DEFAULT_SCENARIO
 HARD_SCENARIO = 'hard'
 ROBUST_PREFIX = 'robust_'
-# Sim time per scenario. Full: 8 s (240 frames at 30 Hz, the first arcs of the suture motion
-# with a pause and a reversal), so that the whole matrix fits in 15 min on 2 cores. Quick: 4 s.
-FULL_DURATION_S = 8.0
+# Sim time per scenario. Full: 12 s (360 frames at 30 Hz): the suture motion's arcs on both
+# sides, over which the baseline scores 100.00 / 99.99 / 100.00 (8 s covers less of the image
+# and gave 99.99 on x for the same 0.8 px error). Quick: 4 s.
+FULL_DURATION_S = 12.0
 QUICK_DURATION_S = 4.0
 # Frames in a worst-frame strip.
 STRIP_FRAMES = 6
+# ROS domains of the matrix's pipelines: between the test suite's (1..100) and run_pipeline's
+# own default range (215..232). Each run takes the next one: a domain just left still shows
+# the last run's participants until their DDS lease ends, and run_pipeline refuses a domain
+# where another node publishes a pipeline topic; such a refusal is retried on the next domain.
+DOMAIN_RANGE = range(101, 215)
+DOMAIN_ATTEMPTS = 6
 # Wall time a child gets to stop after SIGINT before it is killed (run_pipeline stops its
 # nodes, the recorder last, within a few seconds).
 STOP_GRACE_S = 30.0
@@ -87,8 +94,8 @@ class MatrixOptions:
     methods: tuple[str, ...] = METHODS
     duration_s: float = FULL_DURATION_S
     out_dir: Path = Path('matrix')
-    jobs: int = 1
-    domain_ids: tuple[int, ...] = (200,)      # one per job
+    jobs: int = 2
+    domain_start: int = DOMAIN_RANGE.start    # the first domain tried; then the next ones
     command: str = 'run_matrix'
     python: str = sys.executable
 
@@ -179,11 +186,17 @@ class MatrixRunner:
         self.progress = progress
         self.children = Children()
         self.cells: dict[tuple[str, str], Cell] = {}
-        self._domains: queue.Queue[int] = queue.Queue()
-        for d in options.domain_ids:
-            self._domains.put(d)
-        self._done = 0
+        self._next_domain = options.domain_start
+        self._t0 = time.monotonic()
         self._lock = threading.Lock()
+
+    def _domain(self) -> int:
+        """Return the next domain of DOMAIN_RANGE (cyclically), never two runs the same."""
+        with self._lock:
+            d = self._next_domain
+            span = DOMAIN_RANGE.stop - DOMAIN_RANGE.start
+            self._next_domain = DOMAIN_RANGE.start + (d + 1 - DOMAIN_RANGE.start) % span
+        return d
 
     def _say(self, text: str) -> None:
         self.progress(f'run_matrix: {text}')
@@ -222,9 +235,10 @@ class MatrixRunner:
         label = scenario_label(scenario)
         sdir = opts.out_dir / 'runs' / label
         live = live_method(opts.methods)
-        domain = self._domains.get()
         started = time.monotonic()
-        try:
+        bag = sdir / 'live' / 'bag'
+        for _ in range(DOMAIN_ATTEMPTS):
+            domain = self._domain()
             self._say(f'{label}: live pipeline, {live} method, {opts.duration_s:g} s, '
                       f'domain {domain}')
             cmd = [opts.python, '-m', 'validation_pkg.pipeline.pipeline_cli',
@@ -232,14 +246,20 @@ class MatrixRunner:
                    '--out', str(sdir / 'live'), '--no-score', '--quiet',
                    '--domain-id', str(domain), '--method', live]
             code = self.children.run(cmd, sdir / 'run_pipeline.log')
-        finally:
-            self._domains.put(domain)
-        bag = sdir / 'live' / 'bag'
+            if code == 0 or 'is in use' not in _last_line(sdir / 'run_pipeline.log') \
+                    or bag.exists():
+                break
+            self._say(f'{label}: domain {domain} is in use, trying the next one')
+            # Refused before anything ran: the folder holds no bag, only what it made.
+            shutil.rmtree(sdir / 'live', ignore_errors=True)
         cells: list[Cell] = []
         if code != 0 and not (bag / 'metadata.yaml').is_file():
             why = f'run_pipeline exit {code}: {_last_line(sdir / "run_pipeline.log")}'
-            return [failed_cell(label, m, 'live' if m == live else 'retrack', why, str(sdir))
-                    for m in opts.methods]
+            failed = [failed_cell(label, m, 'live' if m == live else 'retrack', why, str(sdir))
+                      for m in opts.methods]
+            for cell in failed:
+                self._report(cell)
+            return failed
         if code != 0:
             self._say(f'{label}: run_pipeline exit {code} (see {sdir / "run_pipeline.log"});'
                       ' scoring what it recorded')
@@ -317,7 +337,8 @@ class MatrixRunner:
         return {'command': o.command, 'scenarios': list(o.scenarios),
                 'methods': list(o.methods), 'live_method': live_method(o.methods),
                 'duration_s': o.duration_s, 'jobs': o.jobs,
-                'started': datetime.now().isoformat(timespec='seconds')}
+                'written': datetime.now().isoformat(timespec='seconds'),
+                'wall_s': round(time.monotonic() - self._t0, 1)}
 
 
 def check_methods(methods: Sequence[str]) -> tuple[str, ...]:

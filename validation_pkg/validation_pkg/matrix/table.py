@@ -145,7 +145,9 @@ def matrix_markdown(cells: Sequence[Cell], settings: dict[str, Any]) -> str:
              f'Command: `{settings.get("command", "run_matrix")}`; '
              f'{settings.get("duration_s", 0):g} s of sim time per scenario; the live pipeline '
              f'with the {settings.get("live_method", "fast")} method, '
-             'the other method by retrack_bag on the same recording.', '',
+             'the other method by retrack_bag on the same recording; '
+             f'{settings.get("jobs", 1)} pipeline(s) at a time, '
+             f'{settings.get("wall_s", 0):.0f} s of wall time in all.', '',
              'Targets: ' + '; '.join(f'{m.label} {m.target}'
                                      for m in METRICS if m.passes is not None)
              + '. A failing value is in bold.',
