@@ -28,6 +28,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import get_typestore, Stores
+from tracker_pkg.errors import TrackerError
 from tracker_pkg.retrack import retrack_bag
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import read_scoring_inputs
@@ -233,5 +234,9 @@ def test_unknown_chunk_compression_is_named_before_what_it_causes(good: Path,
     bag = _damaged_copy(good, tmp_path / 'bag', bytes(data))
     with pytest.raises(ValidationError) as err:
         read_scoring_inputs(bag, show_progress=False)
+    assert str(err.value).index("unsupported chunk compression 'brot'") < str(err.value).index(
+        'no valid camera info')
+    with pytest.raises(TrackerError) as err:
+        retrack_bag(bag, tmp_path / 'out')
     assert str(err.value).index("unsupported chunk compression 'brot'") < str(err.value).index(
         'no valid camera info')

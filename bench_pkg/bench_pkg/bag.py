@@ -3,8 +3,11 @@ Bag benchmark: how fast bag_pkg writes and reads a recording of 640x480 images, 
 
 Writes a synthetic recording (per camera frame: one rgb8 image of a rendered-looking scene,
 a camera info, three joint states, two truth poses, one estimate) with BagWriter, and for
-reference the same bytes with the mcap library's own Writer (one chunk stream, no lanes);
-then reads it back: the small channels only (what the scorer reads) and everything.
+reference the same bytes with the mcap library's own Writer (one chunk stream, no lanes), both
+at zstd level 1 (BagWriter's default) and level 3 (the library's only level), so that the two
+writers are compared at equal levels; then reads it back: the small channels only (what the
+scorer reads) and everything, from the MCAP bag and from the same messages in a sqlite3
+(.db3) bag written with rosbags (which BagReader reads through rosbags' rosbag2 reader).
 Prints MB/s of message bytes written and GB/s of bag read; ``--json FILE`` writes the same.
 Run: ``bench_bag [--frames N] [--quick] [--json FILE]``.
 """
@@ -21,8 +24,17 @@ from typing import Dict, Iterator, List, Optional, Tuple
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
 from bench_pkg.report import add_json_option, bench_main, report, require, text_table
+import mcap.writer
 from mcap.writer import CompressionType, Writer
 import numpy as np
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as RosbagsWriter
+from rosbags.typesys import get_typestore, Stores
+import zstandard
+
+# The mcap library's Writer always compresses with zstandard.compress at its default level.
+MCAP_LIBRARY_ZSTD_LEVEL = 3
+LEVELS = (1, MCAP_LIBRARY_ZSTD_LEVEL)
 
 IMAGE = '/ECM/camera/image_raw'
 SMALL_TOPICS = {'/ECM/camera/camera_info': ('sensor_msgs/msg/CameraInfo', 300),
@@ -66,11 +78,12 @@ def _messages(frames: List[bytes], period_ns: int = 33_333_333
             yield topic, data, t + 1000 * (k + 1)
 
 
-def write_with_bag_pkg(path: Path, frames: List[bytes], compression: str) -> Tuple[float, int]:
-    """Write the recording with BagWriter; return (seconds, message bytes)."""
+def write_with_bag_pkg(path: Path, frames: List[bytes], compression: str,
+                       level: int = 1) -> Tuple[float, int]:
+    """Write the recording with BagWriter at a zstd level; return (seconds, message bytes)."""
     start = time.perf_counter()
     total = 0
-    with BagWriter(path, compression=compression) as writer:
+    with BagWriter(path, compression=compression, compression_level=level) as writer:
         writer.add_topic(IMAGE, 'sensor_msgs/msg/Image')
         for topic, (msg_type, _) in SMALL_TOPICS.items():
             writer.add_topic(topic, msg_type)
@@ -80,8 +93,30 @@ def write_with_bag_pkg(path: Path, frames: List[bytes], compression: str) -> Tup
     return time.perf_counter() - start, total
 
 
-def write_with_mcap_library(path: Path, frames: List[bytes]) -> float:
+class _ZstdAtLevel:
+    """Stands in for the zstandard module inside mcap.writer: compress() at a given level."""
+
+    def __init__(self, level: int) -> None:
+        self.level = level
+
+    def compress(self, data: bytes) -> bytes:
+        return zstandard.compress(data, self.level)
+
+
+def write_with_mcap_library(path: Path, frames: List[bytes],
+                            level: int = MCAP_LIBRARY_ZSTD_LEVEL) -> float:
     """Write the same messages with mcap.writer.Writer (zstd, 4 MiB chunks); return seconds."""
+    # The Writer has no level option: for another level its module's zstandard is swapped
+    # for the benchmark's run only.
+    library_zstd = mcap.writer.zstandard
+    mcap.writer.zstandard = _ZstdAtLevel(level)
+    try:
+        return _write_with_mcap_library(path, frames)
+    finally:
+        mcap.writer.zstandard = library_zstd
+
+
+def _write_with_mcap_library(path: Path, frames: List[bytes]) -> float:
     start = time.perf_counter()
     with open(path, 'wb') as stream:
         writer = Writer(stream, chunk_size=4 * 2**20, compression=CompressionType.ZSTD)
@@ -93,6 +128,18 @@ def write_with_mcap_library(path: Path, frames: List[bytes]) -> float:
             writer.add_message(ids[topic], t, data, t)
         writer.finish()
     return time.perf_counter() - start
+
+
+def write_db3_copy(bag: Path, path: Path) -> int:
+    """Write the messages of `bag` as a sqlite3 bag with rosbags; return its bytes."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with BagReader(bag) as reader, RosbagsWriter(
+            path, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conns = {name: writer.add_connection(name, info.msg_type, typestore=store)
+                 for name, info in reader.topics.items()}
+        for msg in reader.messages():
+            writer.write(conns[msg.topic], msg.log_time_ns, msg.data)
+    return sum(f.stat().st_size for f in path.glob('*.db3'))
 
 
 def read_timed(path: Path, topics: Optional[List[str]]) -> Tuple[float, int, int]:
@@ -117,8 +164,18 @@ def run_benchmark(frames: int = 300, width: int = 640, height: int = 480,
             results[f'write_{compression}_MBps'] = total / seconds / 1e6
             results[f'write_{compression}_fps'] = frames / seconds
         results['message_MB'] = total / 1e6
-        seconds = write_with_mcap_library(base / 'reference.mcap', images)
-        results['write_mcap_library_zstd_MBps'] = total / seconds / 1e6
+        for level in LEVELS:
+            seconds, _ = write_with_bag_pkg(base / f'bag_zstd{level}', images, 'zstd', level)
+            results[f'write_zstd{level}_MBps'] = total / seconds / 1e6
+            path = base / f'reference_zstd{level}.mcap'
+            seconds = write_with_mcap_library(path, images, level)
+            results[f'write_mcap_library_zstd{level}_MBps'] = total / seconds / 1e6
+            results[f'mcap_library_zstd{level}_MB'] = path.stat().st_size / 1e6
+            size = sum(f.stat().st_size for f in (base / f'bag_zstd{level}').iterdir())
+            results[f'bag_zstd{level}_MB'] = size / 1e6
+        # At the library's own (only) level: what run_bench reports as the reference.
+        results['write_mcap_library_zstd_MBps'] = results[
+            f'write_mcap_library_zstd{MCAP_LIBRARY_ZSTD_LEVEL}_MBps']
         bag = base / 'bag_zstd'
         size = sum(f.stat().st_size for f in bag.iterdir())
         results['bag_MB'] = size / 1e6
@@ -129,6 +186,12 @@ def run_benchmark(frames: int = 300, width: int = 640, height: int = 480,
             results[f'read_{label}_GBps_of_bag'] = size / seconds / 1e9
             results[f'read_{label}_messages'] = count
             results[f'read_{label}_chunks'] = chunks
+        results['db3_MB'] = write_db3_copy(bag, base / 'bag_db3') / 1e6
+        for label, topics in (('small', list(SMALL_TOPICS)), ('all', None)):
+            seconds, count, _ = read_timed(base / 'bag_db3', topics)
+            require(count == results[f'read_{label}_messages'],
+                    f'the .db3 copy gave {count} messages, not {results[f"read_{label}_messages"]}')
+            results[f'read_db3_{label}_s'] = seconds
         return results
     finally:
         shutil.rmtree(base, ignore_errors=True)
@@ -142,12 +205,25 @@ def format_table(results: Dict[str, float]) -> str:
          f'{r["write_zstd_fps"]:.0f} frames/s'),
         ('write, bag_pkg uncompressed (MB/s)', f'{r["write_none_MBps"]:.0f}',
          f'{r["write_none_fps"]:.0f} frames/s'),
-        ('write, mcap library Writer zstd (MB/s)', f'{r["write_mcap_library_zstd_MBps"]:.0f}',
-         'reference'),
+    ]
+    for level in LEVELS:
+        rows += [
+            (f'write at zstd-{level}: bag_pkg (MB/s)', f'{r[f"write_zstd{level}_MBps"]:.0f}',
+             f'{r[f"bag_zstd{level}_MB"]:.1f} MB'),
+            (f'write at zstd-{level}: mcap library Writer (MB/s)',
+             f'{r[f"write_mcap_library_zstd{level}_MBps"]:.0f}',
+             f'{r[f"mcap_library_zstd{level}_MB"]:.1f} MB'
+             + (' (its own level)' if level == MCAP_LIBRARY_ZSTD_LEVEL else '')),
+        ]
+    rows += [
         ('read small channels only (GB/s of bag)', f'{r["read_small_GBps_of_bag"]:.2f}',
          f'{r["read_small_chunks"]} chunks, {r["read_small_messages"]} msgs'),
         ('read everything (GB/s of bag)', f'{r["read_all_GBps_of_bag"]:.2f}',
          f'{r["read_all_chunks"]} chunks, {r["read_all_messages"]} msgs'),
+        ('read small channels only, MCAP / .db3 (ms)',
+         f'{r["read_small_s"] * 1e3:.1f}', f'{r["read_db3_small_s"] * 1e3:.1f} ms from .db3'),
+        ('read everything, MCAP / .db3 (s)', f'{r["read_all_s"]:.2f}',
+         f'{r["read_db3_all_s"]:.2f} s from .db3 ({r["db3_MB"]:.0f} MB, uncompressed)'),
     ]
     head = (f'bench_bag: {r["frames"]} frames {r["width"]}x{r["height"]} rgb8, '
             f'{r["message_MB"]:.0f} MB of messages, bag {r["bag_MB"]:.0f} MB '

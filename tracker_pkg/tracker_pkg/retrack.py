@@ -104,6 +104,14 @@ def _camera_matrix(data: bytes) -> np.ndarray:
     return camera_matrix_from_k(camera_info_k_from_cdr(data))
 
 
+def _cause_first(message: str, damage: list[str]) -> str:
+    """Return the message after the bag damage that explains it (the real cause first)."""
+    if not damage:
+        return message
+    more = f' (and {len(damage) - 1} more)' if len(damage) > 1 else ''
+    return f'{damage[0]}{more}; then: {message}'
+
+
 def _first_camera_matrix(reader: BagReader, topic: str) -> np.ndarray | None:
     for msg in reader.messages(topics=[topic]):
         try:
@@ -134,17 +142,20 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
         topics = reader.topics
         image_info = topics.get(opts.image_topic)
         if image_info is None or image_info.message_count == 0:
-            raise RetrackError(f'{in_bag}: no images on {opts.image_topic} (topics: '
-                               f'{", ".join(topics) or "none"})')
+            raise RetrackError(_cause_first(
+                f'{in_bag}: no images on {opts.image_topic} (topics: '
+                f'{", ".join(topics) or "none"})', reader.warnings))
         if image_info.msg_type != IMAGE_TYPE:
-            raise RetrackError(f'{in_bag}: {opts.image_topic} is {image_info.msg_type}, '
-                               f'not {IMAGE_TYPE}')
+            raise RetrackError(_cause_first(
+                f'{in_bag}: {opts.image_topic} is {image_info.msg_type or "of unknown type"}, '
+                f'not {IMAGE_TYPE}', reader.warnings))
         k = None
         if opts.camera_info_topic in topics:
             k = _first_camera_matrix(reader, opts.camera_info_topic)
         if k is None and cfg.projection == 'pinhole':
-            raise RetrackError(f'{in_bag}: no valid camera info on {opts.camera_info_topic} '
-                               '(the pinhole projection needs K)')
+            raise RetrackError(_cause_first(
+                f'{in_bag}: no valid camera info on {opts.camera_info_topic} (the pinhole '
+                'projection needs K)', reader.warnings))
         copied_topics = [t for t in topics
                          if t != opts.pose_topic and not t.startswith(TRACKER_PREFIX)
                          and (t != opts.image_topic or opts.copy_images)]
