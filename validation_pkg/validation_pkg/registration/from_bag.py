@@ -185,7 +185,9 @@ def register_bag(bag: str | Path, model_path: str | Path | None = None,
         model = TruthModel(model_path, psm_prefix=arm_of_topic(topics.psm_js),
                            ecm_prefix=arm_of_topic(topics.ecm_js))
     except KinematicsError as exc:
-        raise RegistrationError(str(exc)) from None
+        # the joints' prefix is the arm of the PSM topic: name where it came from
+        raise RegistrationError(f'{exc} (arm {arm_of_topic(topics.psm_js)!r} of the PSM '
+                                f'topic {topics.psm_js})') from None
     data = read_correspondences(bag, model, topics, match_tolerance_ms)
     solution = solve_pnp(data.xyz_rcm_m, data.uv_px, data.k_matrix, options)
     fit = None
