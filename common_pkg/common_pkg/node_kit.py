@@ -21,6 +21,8 @@ import sys
 import tempfile
 from typing import Any, Callable, Iterable, Sequence
 
+# Before rclpy: a SIGINT while the node starts is one line, not a traceback (see the module).
+from common_pkg import startup_signals  # installs a handler on import
 from common_pkg.errors import ParameterError, ProjectError
 from common_pkg.params import check_value, ParamSpec, unknown_names_message
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -161,6 +163,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None, *
         exit code when it is not 0.
     """
     error = init_rclpy(args)
+    startup_signals.started()
     if error is not None:
         print(f'{name}: invalid command line: {error.removesuffix(".")}', file=sys.stderr)
         return 1

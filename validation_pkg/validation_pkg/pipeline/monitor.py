@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import threading
+import time
+from typing import Iterable
 
 from common_pkg import contract
 from common_pkg.stamps import ns_to_s, stamp_to_ns
@@ -116,9 +118,43 @@ class PipelineMonitor:
                 out.append(f'{topic}: {have}/{needed} publishers')
         return out
 
+    def other_nodes(self) -> list[str]:
+        """Return the names of the ROS nodes in the domain other than this monitor."""
+        own = self._node.get_name()
+        return sorted(name for name, _ns in self._node.get_node_names_and_namespaces()
+                      if name != own)
+
+    def publishers(self, topics: Iterable[str]) -> dict[str, int]:
+        """Return the publisher count of each topic that has any."""
+        counts = {t: self._node.count_publishers(t) for t in topics}
+        return {t: n for t, n in counts.items() if n}
+
     def close(self) -> None:
         """Stop the thread and release the context."""
         self._executor.shutdown(timeout_sec=1.0)
         self._node.destroy_node()
         rclpy.try_shutdown(context=self._context)
         self._thread.join(timeout=2.0)
+
+
+# Topics that only the pipeline's own nodes may publish: a publisher of one of them before the
+# pipeline starts is another run (or a bag being played) in the same domain.
+PIPELINE_TOPICS = (contract.CLOCK_TOPIC, contract.IMAGE_TOPIC, contract.CAMERA_INFO_TOPIC,
+                   contract.PSM_JS_TOPIC, contract.ECM_JS_TOPIC, TRACKER_POSE, TRUTH_POSE)
+# Fast DDS participants on this machine find each other within a few hundred ms (initial
+# announcements every 0.1 s); this wait is what a domain check costs.
+DISCOVERY_WAIT_S = 1.0
+
+
+def probe_domain(domain_id: int, wait_s: float = DISCOVERY_WAIT_S,
+                 ) -> tuple[PipelineMonitor, list[str], dict[str, int]]:
+    """
+    Start a monitor in a domain and return it with the other nodes and pipeline publishers.
+
+    The caller keeps the monitor for the run, or closes it to try another domain.
+    """
+    monitor = PipelineMonitor(domain_id)
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+    return monitor, monitor.other_nodes(), monitor.publishers(PIPELINE_TOPICS)

@@ -12,16 +12,28 @@ import json
 import os
 from pathlib import Path
 import re
+import signal
 import sys
 import time
 
+from bag_pkg.errors import BagError
+from bag_pkg.reader import BagReader
 from common_pkg.cli import run_cli
-from common_pkg.contract import DEFAULT_SCENARIO
-from validation_pkg.errors import ValidationError
+from common_pkg.contract import DEFAULT_SCENARIO, IMAGE_TOPIC
+from common_pkg.output_files import write_text_atomic
+from sim_pkg.errors import SimError
+from sim_pkg.scenario import load_scenario
+from validation_pkg.errors import PipelineError, ValidationError
+from validation_pkg.pipeline.dds_profile import run_profile
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
                                            pipeline_nodes, TrackerSettings)
-from validation_pkg.pipeline.monitor import PipelineMonitor, Progress
-from validation_pkg.pipeline.supervisor import resolve_share_file, RunOutcome, Supervisor
+from validation_pkg.pipeline.monitor import PipelineMonitor, probe_domain, Progress
+from validation_pkg.pipeline.run_checks import (bag_state, check_arguments, check_out_dir,
+                                                DEFAULT_DOMAIN_RANGE, DEFAULT_MIN_FRAMES,
+                                                environment_domain, exit_code_for_signal,
+                                                frames_verdict)
+from validation_pkg.pipeline.supervisor import (resolve_share_file, RunOutcome, StopRequested,
+                                                Supervisor)
 from validation_pkg.scoring.score_cli import score_and_print
 
 SIM_NODE = 'sim_node'
@@ -49,8 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help='cap of sim time over wall time (default 1.0); 0 runs the '
                              'simulator as fast as it can')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID for the run (default: one derived from the '
-                             'process id, in 10..99)')
+                        help='ROS_DOMAIN_ID for the run (default: $ROS_DOMAIN_ID when set, '
+                             'else a free one in '
+                             f'{DEFAULT_DOMAIN_RANGE.start}..{DEFAULT_DOMAIN_RANGE.stop - 1}); '
+                             "refused when another node publishes the pipeline's topics there")
     parser.add_argument('--timeout', type=float, default=None, metavar='S',
                         help='fail when the run takes longer than this wall time')
     parser.add_argument('--respawn', action='append', default=[], metavar='NODE',
@@ -59,8 +73,20 @@ def build_parser() -> argparse.ArgumentParser:
                              'frames it missed are scored as lost')
     parser.add_argument('--no-score', action='store_true', help='record only, do not score')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
+    add_run_control_arguments(parser)
     add_tracker_arguments(parser)
     return parser
+
+
+def add_run_control_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of how a run is judged and where it writes."""
+    parser.add_argument('--min-frames', type=float, default=DEFAULT_MIN_FRAMES, metavar='F',
+                        help='fail (exit 1) when fewer than this fraction of the published '
+                             'frames have an estimate and a truth in the score (default '
+                             f'{DEFAULT_MIN_FRAMES})')
+    parser.add_argument('--force', action='store_true',
+                        help='write into an --out folder that holds other files (never over '
+                             'a bag)')
 
 
 def add_tracker_arguments(parser: argparse.ArgumentParser) -> None:
@@ -203,33 +229,144 @@ def report_failure(sup: Supervisor, outcome: RunOutcome) -> None:
             print('  ' + line.rstrip(), file=sys.stderr)
 
 
+def choose_domain(explicit: int | None, env_value: str | None,
+                  ) -> tuple[int, PipelineMonitor]:
+    """
+    Return the run's domain and a monitor already in it.
+
+    An explicit --domain-id, else the user's ROS_DOMAIN_ID, is kept but refused when another
+    node publishes the pipeline's topics there; otherwise the first domain of the default
+    range (starting at one derived from the process id) with no other node on it.
+
+    :raises PipelineError: the chosen domain is taken, or every default one is.
+    """
+    wanted = explicit if explicit is not None else environment_domain(env_value)
+    if wanted is not None:
+        monitor, _others, publishers = probe_domain(wanted)
+        if publishers:
+            monitor.close()
+            taken = ', '.join(f'{t} ({n})' for t, n in sorted(publishers.items()))
+            raise PipelineError(f'domain {wanted} is in use: other nodes publish {taken}; '
+                                'stop them or choose another --domain-id')
+        return wanted, monitor
+    domains = list(DEFAULT_DOMAIN_RANGE)
+    first = os.getpid() % len(domains)
+    for domain in domains[first:] + domains[:first]:
+        monitor, others, publishers = probe_domain(domain)
+        if not others and not publishers:
+            return domain, monitor
+        monitor.close()
+    raise PipelineError(f'every domain of {domains[0]}..{domains[-1]} has nodes on it: '
+                        'give a free one with --domain-id')
+
+
+def scenario_image_size(scenario: str) -> tuple[int, int]:
+    """Return the scenario's camera width and height in pixels."""
+    try:
+        camera = load_scenario(scenario).camera
+    except SimError as err:
+        raise PipelineError(f'scenario {scenario!r}: {err}') from None
+    return camera.width, camera.height
+
+
+def recorded_images(bag_dir: Path) -> int | None:
+    """Return the camera images in a finished bag (its metadata), None when unreadable."""
+    try:
+        info = BagReader(str(bag_dir)).topics.get(IMAGE_TOPIC)
+    except BagError:
+        return None
+    return info.message_count if info is not None else 0
+
+
+def _images_summary(monitor: PipelineMonitor, recorded: int | None,
+                    ) -> dict[str, int | None]:
+    """
+    Return the camera images published, heard by the recorder and the tracker, and unheard.
+
+    The published count is exact only from the simulator's last status (``state: done``);
+    after an interruption its last status may be a second old, so nothing is called unheard.
+    """
+    diag = monitor.progress().diagnostics or {}
+
+    def number(node: str, key: str) -> int | None:
+        value = _diag_value(diag, node, key)
+        try:
+            return int(float(value))
+        except ValueError:
+            return None
+
+    done = _node_values(diag, SIM_NODE).get('state') == 'done'
+    published = number(SIM_NODE, 'frames_published')
+    tracker = number('tracker_node', 'received')
+    exact = published if done else None
+    return {
+        'published': published, 'published_final': done, 'recorded': recorded,
+        'tracker_received': tracker,
+        'unheard_by_recorder': None if exact is None or recorded is None
+        else max(0, exact - recorded),
+        'unheard_by_tracker': None if exact is None or tracker is None
+        else max(0, exact - tracker)}
+
+
+def _read_score(out_dir: Path) -> dict:
+    """Return score.json (empty when there is no score)."""
+    try:
+        score = json.loads((out_dir / 'score.json').read_text())
+    except (OSError, ValueError):
+        return {}
+    return score if isinstance(score, dict) else {}
+
+
+def _scored_frames(score: dict) -> dict[str, int]:
+    """Return score.json's frame counts."""
+    frames = score.get('frames', {})
+    if not isinstance(frames, dict):
+        return {}
+    return {k: int(v) for k, v in frames.items() if isinstance(v, (int, float))}
+
+
+def _failed_nodes(sup: Supervisor, outcome: RunOutcome) -> list[str]:
+    """Return a line per node that exited non-zero, with its last error line."""
+    lines = []
+    for node in sup.nodes:
+        code = outcome.exit_codes.get(node.name)
+        if code in (0, None) or node.name in outcome.killed:
+            continue
+        errors = [line.strip() for line in node.tail(40) if 'error' in line.lower()]
+        cause = f': {errors[-1]}' if errors else ''
+        lines.append(f'{node.name} exited with code {code}{cause}')
+    return lines
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the pipeline as the arguments say; return the exit code."""
+    check_arguments(args)
     out_dir = args.out if args.out is not None else default_out_dir(args.runs_root,
                                                                     args.scenario)
     bag_dir = out_dir / 'bag'
-    if bag_dir.exists():
-        raise ValidationError(f'{bag_dir} exists already: choose another --out')
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValidationError(f'cannot create the output folder {out_dir}: '
-                              f'{err.strerror or err}') from None
-    domain_id = args.domain_id if args.domain_id is not None else 10 + os.getpid() % 90
-    env = child_env(domain_id)
-    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ[DDS_PROFILE_ENV] = env[DDS_PROFILE_ENV]
-
+    check_out_dir(out_dir, args.force)
+    width_px, height_px = scenario_image_size(args.scenario)
     # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
                            bag_dir=bag_dir.resolve(), seed=args.seed,
                            real_time_factor=args.real_time_factor,
                            tracker=tracker_settings(args))
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValidationError(f'cannot create the output folder {out_dir}: '
+                              f'{err.strerror or err}') from None
+    shipped = Path(os.environ.get(DDS_PROFILE_ENV) or resolve_share_file(DDS_PROFILE_FILE))
+    profile = run_profile(shipped, out_dir, width_px, height_px)
+    os.environ[DDS_PROFILE_ENV] = str(profile)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain_id, monitor = choose_domain(args.domain_id, os.environ.get('ROS_DOMAIN_ID'))
+    env = child_env(domain_id)
+    env[DDS_PROFILE_ENV] = str(profile)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     sup = Supervisor(specs, out_dir / 'logs', env, respawn=args.respawn)
     print(f'run_pipeline: scenario {args.scenario}, output {out_dir}, domain {domain_id}',
           file=sys.stderr)
-    monitor = PipelineMonitor(domain_id)
     start = time.monotonic()
     tty = sys.stderr.isatty()
 
@@ -240,38 +377,91 @@ def run(args: argparse.Namespace) -> int:
         print(('\r' + line) if tty else line, end='' if tty else '\n', file=sys.stderr,
               flush=True)
 
+    settle = Settle(monitor, sup.node(SIM_NODE).log_path)
+    restore = sup.install_signal_handlers()
     try:
         outcome = sup.run(ready=monitor.missing, progress=progress,
-                          run_timeout_s=args.timeout,
-                          settled=Settle(monitor, sup.node(SIM_NODE).log_path))
-    finally:
+                          run_timeout_s=args.timeout, settled=settle)
         if tty and not args.quiet:
             print(file=sys.stderr)
+        return finish_run(args, sup, outcome, monitor, settle, out_dir, bag_dir)
+    finally:
+        restore()
         monitor.close()
-    summary = {'outcome': {'completed': outcome.completed, 'interrupted': outcome.interrupted,
-                           'failed_node': outcome.failed_node, 'failure': outcome.failure,
-                           'exit_codes': outcome.exit_codes, 'killed': outcome.killed,
-                           'restarts': outcome.restarts,
-                           'wall_time_s': outcome.wall_time_s}}
-    (out_dir / 'run.json').write_text(json.dumps(summary, indent=2) + '\n')
+
+
+def finish_run(args: argparse.Namespace, sup: Supervisor, outcome: RunOutcome,
+               monitor: PipelineMonitor, settle: Settle, out_dir: Path, bag_dir: Path) -> int:
+    """Report the run, score it, write run.json; return the exit code (0 only when all held)."""
+    # Signals stay handled by the supervisor: scoring a long bag can be interrupted too.
+    problems = _failed_nodes(sup, outcome)
+    state = bag_state(bag_dir)
+    score_code = None
+    if outcome.completed and not args.no_score and state.finished:
+        print(f'run_pipeline: run finished in {outcome.wall_time_s:.1f} s; bag {bag_dir}',
+              file=sys.stderr)
+        try:
+            score_code = score_and_print(bag_dir, out_dir)
+        except StopRequested as stop:
+            outcome.interrupted, outcome.signal_number = True, stop.signum
+        if score_code:
+            problems.append('scoring failed (see score_bag: error above)')
+    published = settle.published()
+    score = _read_score(out_dir) if score_code == 0 else {}
+    frames = _scored_frames(score)
+    images = _images_summary(monitor, recorded_images(bag_dir) if state.finished else None)
+    if score_code is None and outcome.completed and images['published_final']:
+        # Not scored (--no-score): the recorded camera images are what made it.
+        verdict = frames_verdict(images['recorded'] or 0, images['published'], args.min_frames,
+                                 'recorded')
+        if verdict:
+            problems.append(verdict)
+    if score.get('valid') is False:
+        problems.append('the score is invalid: its poses come from more than one source '
+                        '(see the SCORE INVALID warning above)')
+    if score_code == 0:
+        verdict = frames_verdict(frames.get('matched', 0), published, args.min_frames)
+        if verdict:
+            problems.append(verdict)
     for name, count in outcome.restarts.items():
         print(f'run_pipeline: {name} died and was restarted {count} time(s); see '
               f'{sup.node(name).log_path}', file=sys.stderr)
     if outcome.killed:
-        print(f'run_pipeline: had to kill {", ".join(outcome.killed)} (did not stop on SIGINT)',
+        print(f'run_pipeline: had to kill {", ".join(outcome.killed)} (did not stop on SIGINT'
+              + (' before the second stop signal)' if outcome.escalated else ' in time)'),
               file=sys.stderr)
+    for key in ('unheard_by_recorder', 'unheard_by_tracker'):
+        if images.get(key):
+            who, total = key.removeprefix('unheard_by_'), images['published']
+            print(f'run_pipeline: warning: {images[key]} of {total} camera images never '
+                  f'reached the {who}', file=sys.stderr)
+    summary = {'outcome': {'completed': outcome.completed, 'interrupted': outcome.interrupted,
+                           'signal': (signal.Signals(outcome.signal_number).name
+                                      if outcome.signal_number else None),
+                           'failed_node': outcome.failed_node, 'failure': outcome.failure,
+                           'exit_codes': outcome.exit_codes, 'killed': outcome.killed,
+                           'restarts': outcome.restarts,
+                           'wall_time_s': outcome.wall_time_s},
+               'bag': {'path': str(bag_dir), 'finished': state.finished},
+               'score_exit_code': score_code, 'min_frames': args.min_frames,
+               'images': images, 'problems': problems}
+    write_text_atomic(out_dir / 'run.json', json.dumps(summary, indent=2) + '\n')
     if outcome.interrupted:
-        print(f'run_pipeline: interrupted; the bag is kept in {bag_dir}', file=sys.stderr)
-        return 130
+        name = signal.Signals(outcome.signal_number or signal.SIGINT).name
+        print(f'run_pipeline: interrupted by {name}; {state.message}', file=sys.stderr)
+        return exit_code_for_signal(outcome.signal_number or signal.SIGINT)
     if not outcome.completed:
         report_failure(sup, outcome)
+        print(f'run_pipeline: {state.message}', file=sys.stderr)
         return 1
-    print(f'run_pipeline: run finished in {outcome.wall_time_s:.1f} s; bag {bag_dir}',
-          file=sys.stderr)
-    if args.no_score:
-        return 0 if outcome.clean else 1
-    score_and_print(bag_dir, out_dir)
-    return 0 if outcome.clean else 1
+    if not state.finished:
+        problems.insert(0, state.message)
+    if args.no_score and state.finished:
+        print(f'run_pipeline: run finished in {outcome.wall_time_s:.1f} s; bag {bag_dir}',
+              file=sys.stderr)
+    for problem in problems:
+        print(f'run_pipeline: error: {problem}', file=sys.stderr)
+    return 0 if outcome.clean and not problems else 1
 
 
 def main(argv: list[str] | None = None) -> int:

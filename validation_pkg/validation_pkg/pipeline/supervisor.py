@@ -7,6 +7,7 @@ check over the ROS graph are passed in as callables by the caller (see `pipeline
 from __future__ import annotations
 
 from collections import deque
+import ctypes
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -20,6 +21,39 @@ from typing import Callable, Iterable, Sequence
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from validation_pkg.errors import PipelineError
 from validation_pkg.pipeline.graph import NodeSpec
+
+# The signals that stop a run as Ctrl-C does: a closed terminal (SIGHUP) and `timeout`, `kill`
+# or a CI cancel (SIGTERM) as well.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_PR_SET_PDEATHSIG = 1
+
+
+class StopRequested(KeyboardInterrupt):
+    """A stop signal arrived while the run went on (a KeyboardInterrupt, so Ctrl-C alike)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def stop_when_parent_dies(parent_pid: int) -> Callable[[], None]:
+    """
+    Return a preexec_fn that makes the child get SIGINT when this process dies.
+
+    Linux `prctl(PR_SET_PDEATHSIG, SIGINT)`: if run_pipeline is SIGKILLed, the kernel sends
+    every node SIGINT, so each stops as on Ctrl-C and the recorder finishes its bag. The flag
+    survives the exec of the node's executable. A parent already gone by then (the race
+    between fork and prctl) ends the child before it execs.
+    """
+    def preexec() -> None:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
+        except (OSError, AttributeError):
+            return   # not Linux: the nodes then outlive a SIGKILLed run_pipeline
+        if os.getppid() != parent_pid:
+            os._exit(1)
+    return preexec
 
 
 def resolve_executable(package: str, executable: str) -> Path:
@@ -98,12 +132,17 @@ class NodeProcess:
         return self.spec.name
 
     def start(self, env: dict[str, str]) -> None:
-        """Start the process in its own session, output appended to the log file."""
+        """
+        Start the process in its own session, output appended to the log file.
+
+        Its own session: a Ctrl-C in the terminal reaches only run_pipeline, which stops the
+        nodes in order; the node gets SIGINT from the kernel if run_pipeline dies.
+        """
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.log_path, 'ab') as log:
             self.process = subprocess.Popen(
                 self.command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=env, start_new_session=True)
+                env=env, start_new_session=True, preexec_fn=stop_when_parent_dies(os.getpid()))
 
     def returncode(self) -> int | None:
         """Return the exit code, or None while it runs."""
@@ -132,6 +171,10 @@ class RunOutcome:
 
     completed: bool
     interrupted: bool = False
+    # The stop signal that interrupted the run (SIGINT, SIGTERM, SIGHUP), if one did.
+    signal_number: int | None = None
+    # Stop signals received while stopping (a second Ctrl-C escalates).
+    escalated: bool = False
     failed_node: str | None = None
     failure: str = ''
     exit_codes: dict[str, int | None] = field(default_factory=dict)
@@ -152,7 +195,8 @@ class Supervisor:
     def __init__(self, specs: Sequence[NodeSpec], log_dir: Path, env: dict[str, str],
                  stop_timeout_s: float = 15.0, drain_s: float = 1.0,
                  commands: dict[str, list[str]] | None = None,
-                 respawn: Iterable[str] = (), max_restarts: int = 3) -> None:
+                 respawn: Iterable[str] = (), max_restarts: int = 3,
+                 escalate_grace_s: float = 3.0) -> None:
         """
         Prepare the processes; nothing starts before run().
 
@@ -168,6 +212,10 @@ class Supervisor:
         self._env = env
         self._stop_timeout_s = stop_timeout_s
         self._drain_s = drain_s
+        self._escalate_grace_s = escalate_grace_s
+        self._signals: list[int] = []
+        self._stopping = False
+        self.escalated = False
         commands = commands or {}
         self.nodes = [NodeProcess(s, commands.get(s.name) or node_command(s),
                                   log_dir / f'{s.name}.log') for s in specs]
@@ -175,14 +223,49 @@ class Supervisor:
     def _running(self, nodes: Iterable[NodeProcess]) -> list[NodeProcess]:
         return [n for n in nodes if n.process is not None and n.returncode() is None]
 
+    def _on_stop_signal(self, signum: int, _frame: object) -> None:
+        self._signals.append(signum)
+        if not self._stopping:
+            raise StopRequested(signum)
+
+    def install_signal_handlers(self) -> Callable[[], None]:
+        """
+        Make SIGINT, SIGTERM and SIGHUP stop the run alike; return what restores the old ones.
+
+        The first one interrupts the run (`StopRequested`); one while stopping escalates the
+        stop (see `stop_all`) instead of interrupting it.
+        """
+        old = {sig: signal.signal(sig, self._on_stop_signal) for sig in STOP_SIGNALS}
+
+        def restore() -> None:
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+        return restore
+
+    def _wait(self, nodes: list[NodeProcess], timeout_s: float, seen_signals: int) -> bool:
+        """Wait until the nodes exit or time is up; False as soon as a new signal arrives."""
+        deadline = time.monotonic() + timeout_s
+        while self._running(nodes) and time.monotonic() < deadline:
+            if len(self._signals) > seen_signals:
+                return False
+            time.sleep(0.05)
+        return True
+
     def _stop(self, nodes: list[NodeProcess]) -> list[str]:
-        """SIGINT the nodes, wait for them, SIGKILL what does not stop in time."""
+        """
+        SIGINT the nodes and wait; SIGKILL what does not stop in time.
+
+        A stop signal during the wait escalates per node: SIGTERM, then SIGKILL after
+        `escalate_grace_s`. Every node had its SIGINT before anything harder.
+        """
         for node in nodes:
             node.stopped_by_us = True
             node.signal(signal.SIGINT)
-        deadline = time.monotonic() + self._stop_timeout_s
-        while self._running(nodes) and time.monotonic() < deadline:
-            time.sleep(0.05)
+        if not self._wait(nodes, self._stop_timeout_s, len(self._signals)):
+            self.escalated = True
+            for node in self._running(nodes):
+                node.signal(signal.SIGTERM)
+            self._wait(nodes, self._escalate_grace_s, len(self._signals))
         killed = []
         for node in self._running(nodes):
             node.signal(signal.SIGKILL)
@@ -194,13 +277,26 @@ class Supervisor:
         return killed
 
     def stop_all(self) -> list[str]:
-        """Stop every node: the others first, the recorder (stop_last) after a short drain."""
+        """
+        Stop every node: the producers first, then the recorder (stop_last) after a drain.
+
+        The recorder gets its SIGINT only once the others have exited, so that it records what
+        they sent while stopping, and it always gets SIGINT before any harder signal; a second
+        Ctrl-C gives it `escalate_grace_s` more (its finishing ignores SIGTERM) before SIGKILL.
+        """
+        self._stopping = True
         first = [n for n in self.nodes if not n.spec.stop_last]
         last = [n for n in self.nodes if n.spec.stop_last]
         killed = self._stop(self._running(first))
-        if self._running(last):
-            time.sleep(self._drain_s)
+        if self._running(last) and not self.escalated:
+            # The drain: what the producers sent last reaches the recorder; a stop signal
+            # cuts it short.
+            seen, deadline = len(self._signals), time.monotonic() + self._drain_s
+            while time.monotonic() < deadline and len(self._signals) == seen:
+                time.sleep(0.05)
         killed += self._stop(self._running(last))
+        # From here a stop signal interrupts what follows (scoring) as during the run.
+        self._stopping = False
         return killed
 
     def run(self, ready: Callable[[], list[str]] | None = None,
@@ -234,15 +330,13 @@ class Supervisor:
                 self._watch(driver, progress, progress_period_s, run_timeout_s, start, outcome)
             if outcome.completed and settled is not None:
                 self._settle(settled, settle_timeout_s, progress, progress_period_s, outcome)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
+            self._stopping = True
             outcome.interrupted = True
+            outcome.signal_number = getattr(exc, 'signum', signal.SIGINT)
         finally:
-            try:
-                outcome.killed = self.stop_all()
-            except KeyboardInterrupt:
-                for node in self._running(self.nodes):
-                    node.signal(signal.SIGKILL)
-                    outcome.killed.append(node.name)
+            outcome.killed = self.stop_all()
+            outcome.escalated = self.escalated
         outcome.exit_codes = {n.name: n.returncode() for n in self.nodes}
         outcome.restarts = dict(self._restarts)
         outcome.wall_time_s = time.monotonic() - start

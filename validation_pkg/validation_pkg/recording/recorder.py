@@ -250,8 +250,10 @@ class Recording:
             try:
                 self._writer.close()
                 finished = True
-            except BagError as err:
-                self._error = self._error or str(err)
+            except (BagError, OSError) as err:
+                self._error = self._error or (str(err) if isinstance(err, BagError) else
+                                              f'closing {self.bag_dir} failed: '
+                                              f'{err.strerror or err}')
             stats = self.stats()
             self._summary = RecordingSummary(
                 bag_dir=self.bag_dir, written=dict(stats.written),
@@ -275,16 +277,37 @@ class Recording:
                     item = self._queue.popleft()
                     self._queued_bytes -= len(item[1])
             if item is None:
-                self._writer.flush_due()   # close chunks by age even when nothing arrives
+                # Close chunks by age even when nothing arrives: a write that fails here is a
+                # write failure like any other.
+                self._guarded(self._writer.flush_due)
                 continue
             if self._error is not None:
                 self._count_dropped(item[0])
                 continue
-            try:
-                self._writer.write(*item)
-            except BagError as err:
-                self._error = str(err)
+            if not self._guarded(self._writer.write, *item):
                 self._count_dropped(item[0])
+
+    def _guarded(self, action: Any, *args: Any) -> bool:
+        """Run a writer call; on a write error stop the recording and return False."""
+        try:
+            action(*args)
+            return True
+        except (BagError, OSError) as err:
+            self._fail(str(err) if isinstance(err, BagError) else
+                       f'writing {self.bag_dir} failed: {err.strerror or err}')
+            return False
+        except Exception as err:  # noqa: BLE001 - the writer thread must never die silently
+            self._fail(f'writing {self.bag_dir} failed: {type(err).__name__}: {err}')
+            return False
+
+    def _fail(self, reason: str) -> None:
+        """Record the first write error and drop what is queued: nothing more is kept."""
+        with self._cond:
+            self._error = self._error or reason
+            for topic, *_rest in self._queue:
+                self._counters.setdefault(topic, TopicCounters()).dropped += 1
+            self._queue.clear()
+            self._queued_bytes = 0
 
     def _count_dropped(self, topic: str) -> None:
         with self._cond:

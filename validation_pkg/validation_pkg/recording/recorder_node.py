@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields
 import importlib
 import signal
 import sys
+import time
 from typing import Any, Dict, List, Tuple
 
 from common_pkg import contract
@@ -30,6 +31,8 @@ from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, r
                                  warn_unknown_parameters)
 from common_pkg.params import ParamSpec
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from validation_pkg.errors import RecorderError
@@ -223,10 +226,9 @@ class RecorderNode(Node):
         publish_time_ns = int(info.get('source_timestamp') or log_time_ns)
         sequence = int(info.get('publication_sequence_number') or 0)
         if not self.recording.submit(topic, data, log_time_ns, publish_time_ns, sequence):
-            error = self.recording.error
-            self.get_logger().error(
-                f'message on {topic} dropped: ' + (error or 'writer queue full'),
-                throttle_duration_sec=2.0)
+            if self.recording.error is None:   # a write error is reported once, by spin
+                self.get_logger().error(f'message on {topic} dropped: writer queue full',
+                                        throttle_duration_sec=2.0)
 
     def _publish_diagnostics(self) -> None:
         stats = self.recording.stats()
@@ -274,6 +276,30 @@ class RecorderNode(Node):
         return summary
 
 
+# After a write error: how long the node keeps spinning so that its ERROR status goes out.
+ERROR_REPORT_S = 0.3
+
+
+def spin(node: RecorderNode, executor: SingleThreadedExecutor) -> int:
+    """
+    Spin until shutdown or a write error; return 1 after a write error.
+
+    A write error (full disk, I/O error, permission; on a write, a chunk flush or the close)
+    ends the recording at once: the status on /diagnostics turns ERROR, nothing more is
+    queued, and the node finishes the bag with what was written and exits 1.
+    """
+    executor.add_node(node)
+    while rclpy.ok(context=node.context) and node.recording.error is None:
+        executor.spin_once(timeout_sec=0.1)
+    if node.recording.error is None:
+        return 0
+    node._publish_diagnostics()
+    deadline = time.monotonic() + ERROR_REPORT_S
+    while time.monotonic() < deadline and rclpy.ok(context=node.context):
+        executor.spin_once(timeout_sec=0.05)
+    return 1
+
+
 def _print_summary(summary: RecordingSummary, never: List[str]) -> None:
     for line in summary.lines():
         print(f'{NODE_NAME}: {line}', file=sys.stdout if summary.finished else sys.stderr)
@@ -297,7 +323,7 @@ def finish(node: RecorderNode) -> int:
 
 def main(args: List[str] | None = None) -> int:
     """Run the recorder node until SIGINT or SIGTERM, then finish the bag."""
-    return run_node(RecorderNode, args, name=NODE_NAME, finish=finish)
+    return run_node(RecorderNode, args, name=NODE_NAME, spin=spin, finish=finish)
 
 
 if __name__ == '__main__':

@@ -12,6 +12,7 @@ from validation_pkg.scoring.evaluate import evaluate, Evaluation, ScoreOptions
 from validation_pkg.scoring.filtered import score_filtered
 from validation_pkg.scoring.paper_preset import score_paper_preset
 from validation_pkg.scoring.report import format_table3, write_report_md, write_score_json
+from validation_pkg.scoring.sources import mixed_source_warnings
 
 
 @dataclass
@@ -51,6 +52,11 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
     scores['filtered'] = score_filtered(path, evaluation.series)
     scores['paper_preset'] = score_paper_preset(evaluation.series)
     scores['bag'] = str(path)
+    # Poses from two sources (two pipelines in one domain) make the score meaningless.
+    mixed = mixed_source_warnings({topics.truth: inputs.truth.t_ns,
+                                   topics.estimate: inputs.estimate.t_ns})
+    scores['valid'] = not mixed
+    scores['warnings'] = mixed + list(scores.get('warnings', []))
     files: list[Path] = []
     if out_dir is not None:
         out = Path(out_dir)

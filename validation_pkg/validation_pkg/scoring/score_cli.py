@@ -9,6 +9,7 @@ import sys
 
 from common_pkg import contract
 from common_pkg.cli import run_cli
+from common_pkg.output_files import check_output_dir
 import numpy as np
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import Topics
@@ -95,6 +96,8 @@ def _options(args: argparse.Namespace) -> tuple[ScoreOptions, Topics]:
 
 def _run(args: argparse.Namespace) -> int:
     options, topics = _options(args)
+    if args.out is not None:
+        check_output_dir(args.out, inputs=[args.bag])
     # Absurd but finite values (a position of 1e300 m) overflow into inf and NaN, which the
     # scores report as n/a: numpy's warnings about it would only clutter stderr.
     with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
