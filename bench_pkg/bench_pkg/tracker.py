@@ -4,7 +4,9 @@ Tracker benchmark: time per frame of each method, and retrack_bag frames per sec
 Figures, each with its floor measured in the same run (the machine is shared: compare ratios):
 
 - per-frame time (median, p95) of `fast` (the default, with its temporal state on a smooth
-  sequence), `fast_cold` (no state: full-frame search every frame) and `paper`, single thread
+  sequence), `fast_estimator` (the same with every check, the gate and the motion filter: what
+  tracker_node and retrack_bag run), `fast_cold` (no state: full-frame search every frame)
+  and `paper`, single thread
   (cv2.setNumThreads(1)), against the floor RGB->HSV + threshold of the same frames;
 - retrack_bag frames per second for the whole process (a subprocess, start-up included),
   against reading and parsing the same images from the bag without tracking.
@@ -37,6 +39,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from sim_pkg.scenario import load_scenario
 from sim_pkg.simulator import Simulator
+from tracker_pkg.core.estimator import Estimator
 from tracker_pkg.core.segmentation import rgb_to_hsv, threshold_hsv
 from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
@@ -95,15 +98,25 @@ def bench_per_frame(frames: list[NDArray[np.uint8]], k: NDArray[np.float64],
             ms.append((time.perf_counter() - t0) * 1e3)
         return ms
 
+    def estimator_pass() -> list[float]:
+        estimator = Estimator(Tracker(cfg, k))
+        ms = []
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            estimator.step(i * 33_333_333, f)
+            ms.append((time.perf_counter() - t0) * 1e3)
+        return ms
+
     runs = {'floor_hsv_threshold': floor_pass,
             'fast': lambda: method_pass(cfg, False),
+            'fast_estimator': estimator_pass,
             'fast_cold': lambda: method_pass(cfg, True),
             'paper': lambda: method_pass(cfg.with_changes(method='paper'), False)}
     for name, fn in runs.items():
         best = min((_stats(fn()) for _ in range(repeats)), key=lambda s: s['median_ms'])
         out[name] = best
     floor = out['floor_hsv_threshold']['median_ms']
-    for name in ('fast', 'fast_cold', 'paper'):
+    for name in ('fast', 'fast_estimator', 'fast_cold', 'paper'):
         out[name]['ratio_to_floor'] = out[name]['median_ms'] / floor
     return out
 
@@ -175,7 +188,7 @@ def format_table(res: dict[str, Any]) -> str:
     """Return the per-frame times beside their floor and retrack_bag's frames per second."""
     pf = res['per_frame']
     rows = []
-    for name in ('floor_hsv_threshold', 'fast', 'fast_cold', 'paper'):
+    for name in ('floor_hsv_threshold', 'fast', 'fast_estimator', 'fast_cold', 'paper'):
         s = pf[name]
         rows.append((name, f'{s["median_ms"]:.3f}', f'{s["p95_ms"]:.3f}',
                      f'{s.get("ratio_to_floor", 1.0):.2f}',

@@ -114,3 +114,19 @@ def test_smoothed_estimates_keep_statuses_and_count():
     err_s = [np.hypot(*(np.array(s.filtered.position_px) - _centre(i)))
              for i, s in enumerate(smooth)]
     assert np.mean(err_s[2:]) < np.mean(err_f[2:])
+
+
+def test_the_paper_method_is_published_as_measured():
+    e = Estimator(Tracker(FLAT.with_changes(method='paper'), K))
+    plain = Tracker(FLAT.with_changes(method='paper'), K)
+    for i in range(30):
+        hidden = 10 <= i < 12
+        # A jump the gate would refuse: the paper's method is published as it measured.
+        centre = (500.0, 100.0) if i == 20 else None
+        rgb = _frame(i, hidden=hidden, centre=centre)
+        o, r = e.step(i * DT_NS, rgb), plain.track(rgb)
+        assert o.raw.found == r.found
+        if r.found:
+            assert o.status == TRACKED and o.pose_uv_angle == (*r.centroid_px, r.angle_deg)
+        else:
+            assert o.status == LOST and o.pose_uv_angle is None

@@ -18,11 +18,16 @@ filtered image-plane state with its covariance, the pose to publish (the raw mea
 tracked, the prediction when predicted, none when lost) and the filtered pose with a 6x6
 covariance in the optical frame.
 
+With the paper's method the Estimator stays out of the measurement's way (the paper's
+failures are the point of the comparison): no gate, no partial or size refusal, no coasting;
+every found band is published as the paper's method measured it, and the filter only gives the
+filtered output beside it.
+
 Pure numpy/OpenCV; no ROS.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -95,7 +100,11 @@ class Estimator:
         """Wrap a tracker; keep_history keeps the filter's steps for smooth()."""
         self.tracker = tracker
         self.config = config or EstimatorConfig()
-        self.filter = MotionFilter(self.config.motion, keep_history=keep_history)
+        self.faithful = tracker.config.method == 'paper'
+        motion = self.config.motion
+        if self.faithful:
+            motion = replace(motion, gate_enabled=False, max_coast_frames=0)
+        self.filter = MotionFilter(motion, keep_history=keep_history)
         self._area_px = 0.0
         self._depth_m = tracker.config.depth_m
         self._tentative: tuple[int, tuple[float, float, float]] | None = None
@@ -129,7 +138,9 @@ class Estimator:
         """Track one frame stamped t_ns and return its Estimate."""
         c = self.config
         f = self.filter
-        if f.gating:
+        if self.faithful:
+            pass
+        elif f.gating:
             self._set_expectation(t_ns)
         elif not f.active and self._area_px > 0.0 and self._last_seen is not None:
             # After a loss: only a blob of the band's size within reach of where it was.
@@ -144,6 +155,9 @@ class Estimator:
         reason = ''
         if raw.found:
             z = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
+            if self.faithful:
+                est = f.step(t_ns, z)
+                return self._answer(t_ns, raw, est, True, '')
             if raw.partial and c.refuse_partial:
                 z, reason = None, 'partial: the band touches the image border'
             elif self._area_px > 0.0 and not (

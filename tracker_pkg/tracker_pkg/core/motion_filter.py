@@ -56,6 +56,7 @@ class FilterConfig:
     gate_angle_deg: float = 30.0
     gate_sigmas: float = 5.0
     gate_after_frames: int = 5
+    gate_enabled: bool = True
     max_coast_frames: int = 5
     default_dt_s: float = 1.0 / 30.0
     max_dt_s: float = 1.0
@@ -187,7 +188,8 @@ class MotionFilter:
     @property
     def gating(self) -> bool:
         """Return whether the gate is open (the track has enough fused measurements)."""
-        return self._x is not None and self._age >= self.config.gate_after_frames
+        return (self.config.gate_enabled and self._x is not None
+                and self._age >= self.config.gate_after_frames)
 
     def reset(self) -> None:
         """Drop the state (the next measurement starts it again)."""
@@ -228,7 +230,7 @@ class MotionFilter:
 
     def _passes(self, nu: NDArray[np.float64], s: NDArray[np.float64]) -> bool:
         c = self.config
-        if self._age < c.gate_after_frames:
+        if not c.gate_enabled or self._age < c.gate_after_frames:
             return True
         radius = max(c.gate_px, c.gate_sigmas * math.sqrt(max(s[0], s[1])))
         angle = max(c.gate_angle_deg, c.gate_sigmas * math.sqrt(s[2]))
