@@ -149,3 +149,16 @@ def test_projection_source_is_flagged():
     d = frame_detections([0, 1], [V, V], [[1.0, 1.0], [2.0, 2.0]], [[1.0, 1.0], [np.nan] * 2],
                          [0.0, 0.0], [0.0, np.nan], SOURCE_PROJECTION)
     assert detection_scores(d)['visibility_source'] == SOURCE_PROJECTION
+
+
+def test_false_detections_on_hidden_frames_are_split_by_the_trackers_status():
+    vis = [V, H, H, H, V]
+    d = _series(vis, [0.0, 0.0, 0.0, None, 0.0])
+    d.status = np.asarray(['tracked', 'predicted', 'tracked', 'lost', 'tracked'])
+    s = detection_scores(d)
+    assert s['false_detections_hidden'] == 2
+    assert s['false_detections_hidden_predicted'] == 1
+    assert s['false_detections_hidden_tracked'] == 1
+    assert s['estimates_predicted'] == 1
+    # Without a status topic the split is unknown, not zero.
+    assert detection_scores(_series(vis, [0.0] * 5))['false_detections_hidden_predicted'] is None

@@ -29,6 +29,8 @@ CAMERA_INFO_TOPIC = contract.CAMERA_INFO_TOPIC
 TRUTH_TOPIC = contract.TRUTH_MARKER_POSE_TOPIC
 ESTIMATE_TOPIC = contract.TRACKER_POSE_TOPIC
 MASK_TOPIC = contract.TRUTH_MARKER_MASK_TOPIC
+STATUS_TOPIC = contract.TRACKER_STATUS_TOPIC
+STATUS_TYPE = 'diagnostic_msgs/msg/DiagnosticStatus'
 MASK_VISIBLE = 255
 MASK_OCCLUDED = 128
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
@@ -44,6 +46,7 @@ class Topics:
     truth: str = TRUTH_TOPIC
     estimate: str = ESTIMATE_TOPIC
     mask: str = MASK_TOPIC
+    status: str = STATUS_TOPIC
 
 
 @dataclass
@@ -113,6 +116,9 @@ class ScoringInputs:
     bag_bytes: int = 0
     # The band's visibility truth; None when the recording has no mask topic.
     mask: MaskSeries | None = None
+    # The tracker's per-frame status (stamps, 'tracked' / 'predicted' / 'lost'); None when
+    # the recording has no status topic.
+    status: tuple[NDArray[np.int64], NDArray[np.str_]] | None = None
 
 
 class Progress:
@@ -209,8 +215,8 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
             image_count = available[topics.camera_info].message_count
             warnings.append(f'no image topic {topics.image}: frames.images counts the '
                             f'{topics.camera_info} messages (one per camera frame)')
-        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate, topics.mask)
-                  if t in available]
+        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate, topics.mask,
+                              topics.status) if t in available]
         total = sum(available[t].message_count for t in wanted)
         progress = Progress(f'score_bag: reading {path.name}', total if show_progress else 0)
         decode_info = _deserializer(CAMERA_INFO_TYPE)
@@ -219,8 +225,11 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         image_size = (0, 0)
         series: dict[str, list[tuple]] = {topics.truth: [], topics.estimate: []}
         frame_ids: dict[str, set[str]] = {topics.truth: set(), topics.estimate: set()}
-        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0, topics.mask: 0}
+        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0, topics.mask: 0,
+               topics.status: 0}
         masks: list[tuple[int, int, int]] = []
+        statuses: list[tuple[int, str]] = []
+        decode_status = _deserializer(STATUS_TYPE)
         try:
             for msg in reader.messages(topics=wanted):
                 progress.step()
@@ -237,6 +246,10 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                         continue
                     if msg.topic == topics.mask:
                         masks.append(mask_counts(msg.data))
+                        continue
+                    if msg.topic == topics.status:
+                        values = {kv.key: kv.value for kv in decode_status(msg.data).values}
+                        statuses.append((int(values['stamp_ns']), values.get('status', '')))
                         continue
                     pose = decode_pose(msg.data)
                 except Exception:  # a corrupt CDR payload: counted, never fatal
@@ -297,6 +310,11 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
     if topics.mask in available:
         a = np.asarray(masks, dtype=np.int64).reshape(-1, 3)
         mask = MaskSeries(t_ns=a[:, 0], visible_px=a[:, 1], occluded_px=a[:, 2])
+    status = None
+    if topics.status in available:
+        status = (np.asarray([t for t, _ in statuses], dtype=np.int64),
+                  np.asarray([n for _, n in statuses], dtype=np.str_))
     return ScoringInputs(k_matrix=k_matrix, image_size=image_size, truth=out['truth'],
                          estimate=out['estimate'], image_count=int(image_count),
-                         warnings=warnings, truncated=truncated, bag_bytes=size, mask=mask)
+                         warnings=warnings, truncated=truncated, bag_bytes=size, mask=mask,
+                         status=status)

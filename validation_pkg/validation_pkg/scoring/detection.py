@@ -13,6 +13,8 @@ Pure numpy, one row per camera frame that has a truth pose (in stamp order). Eac
   estimate lies within `correct_px` (10 px) of the truth centre projected through K, wrong
   otherwise (every estimate on a hidden frame is a false detection).
 
+With the tracker's status topic, each estimate is also known as measured ('tracked') or
+coasted by its filter ('predicted'): the false detections on hidden frames are split by it.
 From these: precision (correct estimates / estimates), recall (correct estimates on visible
 frames / visible frames), false detections on hidden frames, wrong detections and misses on
 visible frames, the longest run of lost frames (consecutive visible frames without a correct
@@ -64,6 +66,9 @@ class FrameDetections:
     truth_angle_deg: NDArray[np.float64]
     est_angle_deg: NDArray[np.float64]
     source: str                           # SOURCE_MASK or SOURCE_PROJECTION
+    # The tracker's own word per frame ('tracked', 'predicted', 'lost'; '' unknown); None
+    # when the recording has no status topic.
+    status: NDArray[np.str_] | None = None
 
 
 def visibility_from_counts(visible_px: ArrayLike, occluded_px: ArrayLike,
@@ -107,8 +112,8 @@ def visibility_from_projection(truth_uv: ArrayLike, image_size: tuple[int, int]
 def frame_detections(t_ns: ArrayLike, visibility: ArrayLike, truth_uv: ArrayLike,
                      est_uv: ArrayLike, truth_angle_deg: ArrayLike, est_angle_deg: ArrayLike,
                      source: str, visible_fraction: ArrayLike | None = None,
-                     thresholds: DetectionThresholds = DetectionThresholds()
-                     ) -> FrameDetections:
+                     thresholds: DetectionThresholds = DetectionThresholds(),
+                     status: ArrayLike | None = None) -> FrameDetections:
     """
     Return the per-frame detections; a frame without an estimate has NaN in est_uv.
 
@@ -132,7 +137,8 @@ def frame_detections(t_ns: ArrayLike, visibility: ArrayLike, truth_uv: ArrayLike
         t_ns=np.asarray(t_ns, dtype=np.int64), visibility=vis, visible_fraction=fraction,
         present=present, correct=correct, error_px=np.where(present, error_px, np.nan),
         angle_error_deg=angle_error, truth_uv=tuv, est_uv=euv, truth_angle_deg=ta,
-        est_angle_deg=ea, source=source)
+        est_angle_deg=ea, source=source,
+        status=None if status is None else np.asarray(status, dtype=np.str_))
 
 
 def longest_run(flags: ArrayLike) -> int:
@@ -218,6 +224,15 @@ def detection_scores(d: FrameDetections, frame_period_s: float | None = None,
                              'frames': returns}
     if frame_period_s:
         reacq['seconds_max'] = max(found) * frame_period_s if found else None
+    if d.status is not None:
+        predicted = present & (d.status == 'predicted')
+        by_status: dict[str, Any] = {
+            'estimates_predicted': int(predicted.sum()),
+            'false_detections_hidden_predicted': int((predicted & hidden).sum()),
+            'false_detections_hidden_tracked': int((present & hidden & ~predicted).sum())}
+    else:
+        by_status = {'estimates_predicted': None, 'false_detections_hidden_predicted': None,
+                     'false_detections_hidden_tracked': None}
     return {
         'visibility_source': d.source,
         'thresholds': asdict(thresholds),
@@ -227,6 +242,7 @@ def detection_scores(d: FrameDetections, frame_period_s: float | None = None,
         'precision_percent': _ratio(int(correct.sum()), int(present.sum())),
         'recall_percent': _ratio(int((correct & visible).sum()), int(visible.sum())),
         'false_detections_hidden': int((present & hidden).sum()),
+        **by_status,
         'wrong_detections_visible': int((wrong & visible).sum()),
         'wrong_detections_partial': int((wrong & partial).sum()),
         'missed_visible': int((visible & ~present).sum()),

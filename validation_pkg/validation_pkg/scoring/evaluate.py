@@ -265,8 +265,16 @@ def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,
     elif inputs.mask is not None:
         warnings.append('the visibility mask topic holds no readable message: visibility is '
                         'from the projected truth centre')
+    status = None
+    if inputs.status is not None:
+        status = np.full(n, '', dtype=object)
+        stamps, names = inputs.status
+        keep = last_per_stamp(stamps)
+        si, ti = associate(stamps[keep], m.truth.t_ns, tol_ns)
+        status[ti] = names[keep][si]
+        status = status.astype(np.str_)
     return frame_detections(m.truth.t_ns, visibility, m.truth_uv, est_uv, m.truth_angle,
-                            est_angle, source, visible_fraction=fraction)
+                            est_angle, source, visible_fraction=fraction, status=status)
 
 
 def _span(t_ns: NDArray[np.int64]) -> str:

@@ -169,6 +169,11 @@ def detection_section(det: dict[str, Any] | None) -> list[str]:
           str(det['missed_visible']), str(det['longest_lost_run_frames']),
           'n/a' if r['frames_max'] is None else str(r['frames_max']), str(r['never']),
           str(det['flips'])]])
+    if det.get('false_detections_hidden_predicted') is not None:
+        lines += ['', f'Of the false detections on hidden frames, '
+                  f'{det["false_detections_hidden_predicted"]} were flagged predicted by the '
+                  f'tracker and {det["false_detections_hidden_tracked"]} tracked; '
+                  f'{det["estimates_predicted"]} predicted estimates in all.']
     lines += ['', 'Accuracy by visibility:', '']
     rows = []
     for name, acc in det['accuracy_by_visibility'].items():
