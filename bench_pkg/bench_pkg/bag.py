@@ -173,9 +173,8 @@ def run_benchmark(frames: int = 300, width: int = 640, height: int = 480,
             results[f'mcap_library_zstd{level}_MB'] = path.stat().st_size / 1e6
             size = sum(f.stat().st_size for f in (base / f'bag_zstd{level}').iterdir())
             results[f'bag_zstd{level}_MB'] = size / 1e6
-        # At the library's own (only) level: what run_bench reports as the reference.
-        results['write_mcap_library_zstd_MBps'] = results[
-            f'write_mcap_library_zstd{MCAP_LIBRARY_ZSTD_LEVEL}_MBps']
+        # The reference run_bench reports next to write_zstd_MBps: the same level (1).
+        results['write_mcap_library_zstd_MBps'] = results['write_mcap_library_zstd1_MBps']
         bag = base / 'bag_zstd'
         size = sum(f.stat().st_size for f in bag.iterdir())
         results['bag_MB'] = size / 1e6

@@ -396,8 +396,9 @@ def build_rows(f: dict[str, float]) -> list[Row]:
             f'{_n(f["score_floor_s_per_10k_frames"])}',
             _ratio(f['score_s_per_10k_frames'], f['score_floor_s_per_10k_frames']),
             _met(f['score_GBps'] >= 1.0, f['score_GBps'])),
-        Row('bag_pkg MCAP write, zstd (MB/s of messages)', _n(f['bag_write_MBps'], '.0f'),
-            'reported', f'mcap library Writer {_n(f["bag_write_mcap_library_MBps"], ".0f")}',
+        Row('bag_pkg MCAP write, zstd-1 (MB/s of messages)', _n(f['bag_write_MBps'], '.0f'),
+            'reported',
+            f'mcap library Writer, zstd-1 {_n(f["bag_write_mcap_library_MBps"], ".0f")}',
             _ratio(f['bag_write_MBps'], f['bag_write_mcap_library_MBps']), None),
     ]
     return rows
