@@ -57,6 +57,19 @@ def test_noise_and_outliers_are_rejected_not_averaged() -> None:
     assert transform_error(plain.T_cam_rcm, T_TRUE)[0] > 5 * dt_m
 
 
+def test_a_distorted_image_is_registered_through_its_distortion() -> None:
+    d = np.array([-0.25, 0.08, 0.001, -0.001, 0.0])  # a strong barrel, as an endoscope's
+    xyz = _cloud(400)
+    uv = project(K, T_TRUE, xyz, d)
+    assert np.abs(uv - project(K, T_TRUE, xyz)).max() > 5.0  # the lens matters here
+    sol = solve_pnp(xyz, uv, K, dist_coeffs=d)
+    dt_m, dr_deg = transform_error(sol.T_cam_rcm, T_TRUE)
+    assert dt_m < 1e-8 and dr_deg < 1e-6 and sol.reprojection_rmse_px < 1e-6
+    # ignoring the lens biases the solution (or leaves most frames as outliers)
+    ideal = solve_pnp(xyz, uv, K, SolverOptions(ransac_threshold_px=50.0))
+    assert transform_error(ideal.T_cam_rcm, T_TRUE)[0] > 1e-4
+
+
 def test_collinear_planar_and_small_paths_are_refused() -> None:
     t = np.linspace(-0.02, 0.02, 100)[:, None]
     line = np.hstack([t, 0.5 * t, 0.0 * t]) + [0.0, 0.0, 0.05]

@@ -22,7 +22,7 @@ from validation_pkg.errors import RegistrationError
 from validation_pkg.registration import register_cli
 from validation_pkg.registration.registration_file import (read_registration, Registration,
                                                            write_registration)
-from validation_pkg.registration.solver import transform_error
+from validation_pkg.registration.solver import project, transform_error
 from validation_pkg.truth.kinematics_node import KinematicsNode
 from validation_pkg.truth.model import PSM_JOINTS, TruthModel
 
@@ -41,12 +41,14 @@ def _camera(model: TruthModel) -> np.ndarray:
 
 
 def _write_bag(path: Path, model: TruthModel, joints: np.ndarray, noise_px: float = 0.0,
-               estimates: bool = True) -> np.ndarray:
+               estimates: bool = True, dist: list[float] | None = None,
+               distortion_model: str = 'plumb_bob') -> np.ndarray:
     """Write camera info, PSM joint states and estimates projected from the truth; return T."""
     t_cam_rcm = _camera(model)
     rng = np.random.default_rng(0)
-    info = CameraInfo(width=640, height=480, distortion_model='plumb_bob')
+    info = CameraInfo(width=640, height=480, distortion_model=distortion_model)
     info.k = [float(v) for v in K.reshape(-1)]
+    info.d = list(dist or [0.0] * 5)
     reliable = [qos_profile(reliability='reliable', depth=100)]
     with BagWriter(path) as writer:
         writer.add_topic(contract.CAMERA_INFO_TOPIC, 'sensor_msgs/msg/CameraInfo', reliable)
@@ -65,7 +67,8 @@ def _write_bag(path: Path, model: TruthModel, joints: np.ndarray, noise_px: floa
             if not estimates:
                 continue
             xyz = model.poses_registered(q, t_cam_rcm).T_cam_marker[:3, 3]
-            uv = K @ (xyz / xyz[2])
+            # the pixel in the image as the lens makes it (what the tracker measures)
+            uv = np.append(project(K, np.eye(4), xyz, dist)[0], 1.0)
             uv[:2] += rng.normal(0.0, noise_px, 2)
             depth_m = 0.1  # a working depth: register_camera uses the direction only
             pose = PoseStamped()
@@ -105,6 +108,20 @@ def test_register_camera_writes_the_transform_and_its_forms(tmp_path: Path, mode
         assert key in reg.stats, key
     assert reg.stats['frames_used'] >= 290
     assert (tmp_path / 'd.json').is_file()
+
+
+def test_register_camera_uses_the_camera_info_distortion(
+        tmp_path: Path, model: TruthModel, capsys: pytest.CaptureFixture) -> None:
+    dist = [-0.2, 0.05, 0.0, 0.0, 0.0]
+    t_true = _write_bag(tmp_path / 'bag', model, _moving_joints(), dist=dist)
+    assert register_cli.main([str(tmp_path / 'bag'), '--out', str(tmp_path / 'r.yaml')]) == 0
+    reg = read_registration(tmp_path / 'r.yaml')
+    dt_m, dr_deg = transform_error(reg.T_cam_rcm, t_true)
+    assert dt_m < 1e-6 and dr_deg < 1e-4 and reg.stats['reprojection_rmse_px'] < 1e-3
+    _write_bag(tmp_path / 'fisheye', model, _moving_joints(50), dist=[0.1, 0.0, 0.0, 0.0],
+               distortion_model='equidistant')
+    assert register_cli.main([str(tmp_path / 'fisheye'), '--out', str(tmp_path / 'f.yaml')]) == 1
+    assert "distortion model 'equidistant' is not supported" in capsys.readouterr().err
 
 
 def test_register_camera_refuses_a_path_along_one_line(tmp_path: Path, model: TruthModel,

@@ -30,6 +30,7 @@ from validation_pkg.truth.model import TruthModel
 JOINT_STATE_TYPE = 'sensor_msgs/msg/JointState'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
+DISTORTION_MODELS = ('plumb_bob', 'rational_polynomial')
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class Correspondences:
     joint_states: int
     unmatched: int
     ecm_T_cam_rcm: NDArray[np.float64] | None = None
+    dist_coeffs: NDArray[np.float64] | None = None
     warnings: list[str] = field(default_factory=list)
 
 
@@ -72,6 +74,26 @@ class BagRegistration:
         if self.data.ecm_T_cam_rcm is None:
             return None
         return transform_error(self.solution.T_cam_rcm, self.data.ecm_T_cam_rcm)
+
+
+def _distortion(info: CameraInfo, path: Path) -> NDArray[np.float64] | None:
+    """
+    Return the camera info's distortion in OpenCV's order, None for an ideal lens.
+
+    The tracker measures pixels in the image as it is, so a distorted image's pixels are
+    projected through the same distortion. ``plumb_bob`` and ``rational_polynomial`` are
+    OpenCV's own vectors; another model is refused (track the rectified image instead).
+    """
+    d = np.asarray(info.d, dtype=np.float64)
+    if d.size == 0 or not np.any(d != 0.0):
+        return None
+    if info.distortion_model not in DISTORTION_MODELS:
+        raise RegistrationError(
+            f'{path}: camera info distortion model {info.distortion_model!r} is not supported '
+            f'({", ".join(DISTORTION_MODELS)}); register on the rectified image')
+    if not np.all(np.isfinite(d)):
+        raise RegistrationError(f'{path}: camera info distortion has non-finite values')
+    return d
 
 
 def _nearest(sorted_t: NDArray[np.int64], t: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -112,6 +134,7 @@ def read_correspondences(bag: str | Path, model: TruthModel,
         if topics.ecm_js in available:
             wanted.append(topics.ecm_js)
         k = None
+        dist = None
         size = (0, 0)
         est: list[tuple[int, float, float, float]] = []
         psm_t: list[int] = []
@@ -127,6 +150,7 @@ def read_correspondences(bag: str | Path, model: TruthModel,
                         cand = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
                         if np.all(np.isfinite(cand)) and cand[0, 0] > 0 and cand[1, 1] > 0:
                             k, size = cand, (int(info.width), int(info.height))
+                            dist = _distortion(info, path)
                 elif msg.topic == topics.estimate:
                     pose = deserialize_message(msg.data, PoseStamped)
                     p = pose.pose.position
@@ -167,7 +191,8 @@ def read_correspondences(bag: str | Path, model: TruthModel,
     return Correspondences(t_ns=e_t[ok], xyz_rcm_m=xyz_rcm.reshape(-1, 3), uv_px=uv[:, :2],
                            xyz_cam_est_m=xyz_cam, k_matrix=k, image_size=size,
                            estimates=len(est), joint_states=len(psm_t),
-                           unmatched=int((~ok).sum()), ecm_T_cam_rcm=ecm_t, warnings=warnings)
+                           unmatched=int((~ok).sum()), ecm_T_cam_rcm=ecm_t, dist_coeffs=dist,
+                           warnings=warnings)
 
 
 def register_bag(bag: str | Path, model_path: str | Path | None = None,
@@ -189,7 +214,7 @@ def register_bag(bag: str | Path, model_path: str | Path | None = None,
         raise RegistrationError(f'{exc} (arm {arm_of_topic(topics.psm_js)!r} of the PSM '
                                 f'topic {topics.psm_js})') from None
     data = read_correspondences(bag, model, topics, match_tolerance_ms)
-    solution = solve_pnp(data.xyz_rcm_m, data.uv_px, data.k_matrix, options)
+    solution = solve_pnp(data.xyz_rcm_m, data.uv_px, data.k_matrix, options, data.dist_coeffs)
     fit = None
     if fit_3d:
         fit, _ = kabsch_umeyama(data.xyz_rcm_m[solution.inliers],

@@ -42,7 +42,7 @@ def write_plots(reg: BagRegistration, out_dir: str | Path) -> list[Path]:
     fig.savefig(residual_path, dpi=110)
     plt.close(fig)
 
-    uv_model = project(d.k_matrix, s.T_cam_rcm, d.xyz_rcm_m)
+    uv_model = project(d.k_matrix, s.T_cam_rcm, d.xyz_rcm_m, d.dist_coeffs)
     w, h = d.image_size
     fig, ax = plt.subplots(figsize=(7, 5.6))
     ax.plot(d.uv_px[:, 0], d.uv_px[:, 1], '.', ms=2, color='tab:green',

@@ -147,24 +147,39 @@ def transform_from_rt(rvec: ArrayLike, tvec: ArrayLike) -> NDArray[np.float64]:
     return t
 
 
-def project(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: ArrayLike
-            ) -> NDArray[np.float64]:
-    """Return the pixels (N x 2) of points of the RCM frame under a transform and K."""
+def _dist(dist_coeffs: ArrayLike | None) -> NDArray[np.float64] | None:
+    """Return OpenCV's distortion vector, or None for an ideal (or all-zero) lens."""
+    if dist_coeffs is None:
+        return None
+    d = np.asarray(dist_coeffs, dtype=np.float64).ravel()
+    return d if d.size and np.any(d != 0.0) else None
+
+
+def project(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: ArrayLike,
+            dist_coeffs: ArrayLike | None = None) -> NDArray[np.float64]:
+    """Return the pixels (N x 2) of points of the RCM frame under a transform, K and D."""
     k = np.asarray(k_matrix, dtype=np.float64)
     t = np.asarray(T_cam_rcm, dtype=np.float64)
-    p = np.asarray(xyz_rcm_m, dtype=np.float64).reshape(-1, 3) @ t[:3, :3].T + t[:3, 3]
-    uvw = p @ k.T
+    xyz = np.asarray(xyz_rcm_m, dtype=np.float64).reshape(-1, 3)
+    d = _dist(dist_coeffs)
+    if d is not None:
+        uv, _ = cv2.projectPoints(xyz, cv2.Rodrigues(t[:3, :3])[0], t[:3, 3].reshape(3, 1), k,
+                                  d)
+        return uv.reshape(-1, 2)
+    uvw = (xyz @ t[:3, :3].T + t[:3, 3]) @ k.T
     return uvw[:, :2] / uvw[:, 2:3]
 
 
 def reprojection_residual_px(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: ArrayLike,
-                             uv_px: ArrayLike) -> NDArray[np.float64]:
+                             uv_px: ArrayLike, dist_coeffs: ArrayLike | None = None
+                             ) -> NDArray[np.float64]:
     """Return the reprojection error of each correspondence (px)."""
     uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
-    return np.linalg.norm(project(k_matrix, T_cam_rcm, xyz_rcm_m) - uv, axis=1)
+    return np.linalg.norm(project(k_matrix, T_cam_rcm, xyz_rcm_m, dist_coeffs) - uv, axis=1)
 
 
-def condition_number(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: ArrayLike) -> float:
+def condition_number(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: ArrayLike,
+                     dist_coeffs: ArrayLike | None = None) -> float:
     """
     Return the condition number of the reprojection Jacobian with respect to the transform.
 
@@ -175,7 +190,7 @@ def condition_number(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: Array
     t = np.asarray(T_cam_rcm, dtype=np.float64)
     rvec = cv2.Rodrigues(t[:3, :3])[0]
     _, jac = cv2.projectPoints(p, rvec, t[:3, 3].reshape(3, 1),
-                               np.asarray(k_matrix, dtype=np.float64), None)
+                               np.asarray(k_matrix, dtype=np.float64), _dist(dist_coeffs))
     j = np.asarray(jac[:, :6], dtype=np.float64)
     radius_m = float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
     j = j.copy()
@@ -185,18 +200,23 @@ def condition_number(k_matrix: ArrayLike, T_cam_rcm: ArrayLike, xyz_rcm_m: Array
 
 
 def _refine(points: NDArray[np.float64], pixels: NDArray[np.float64], k: NDArray[np.float64],
-            rvec: NDArray[np.float64], tvec: NDArray[np.float64]
+            d: NDArray[np.float64] | None, rvec: NDArray[np.float64], tvec: NDArray[np.float64]
             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12)
-    rvec, tvec = cv2.solvePnPRefineLM(points, pixels, k, None, rvec.copy(), tvec.copy(),
+    rvec, tvec = cv2.solvePnPRefineLM(points, pixels, k, d, rvec.copy(), tvec.copy(),
                                       criteria)
     return rvec, tvec
 
 
 def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
-              options: SolverOptions = SolverOptions()) -> Solution:
+              options: SolverOptions = SolverOptions(),
+              dist_coeffs: ArrayLike | None = None) -> Solution:
     """
     Estimate T_cam_rcm from marker positions in the RCM frame and their pixels.
+
+    :param dist_coeffs: the camera's distortion (OpenCV order: k1 k2 p1 p2 [k3 ...], as
+        ``plumb_bob`` and ``rational_polynomial`` camera infos give it) when the pixels are
+        those of the distorted image; None or zeros: an ideal pinhole.
 
     :raises RegistrationError: too few frames, a path that cannot determine the transform,
         RANSAC finding no consensus, or an ill-conditioned solution.
@@ -204,6 +224,7 @@ def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
     points = np.ascontiguousarray(np.asarray(xyz_rcm_m, dtype=np.float64).reshape(-1, 3))
     pixels = np.ascontiguousarray(np.asarray(uv_px, dtype=np.float64).reshape(-1, 2))
     k = np.asarray(k_matrix, dtype=np.float64).reshape(3, 3)
+    d = _dist(dist_coeffs)
     if len(points) != len(pixels):
         raise RegistrationError(f'{len(points)} 3D points but {len(pixels)} pixels')
     finite = np.all(np.isfinite(points), axis=1) & np.all(np.isfinite(pixels), axis=1)
@@ -217,7 +238,7 @@ def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
     sp, su = points[selected], pixels[selected]
     cv2.setRNGSeed(options.seed)
     ok, rvec, tvec, ransac = cv2.solvePnPRansac(
-        sp, su, k, None, iterationsCount=options.ransac_iterations,
+        sp, su, k, d, iterationsCount=options.ransac_iterations,
         reprojectionError=options.ransac_threshold_px, confidence=options.ransac_confidence,
         flags=cv2.SOLVEPNP_EPNP)
     if not ok or ransac is None or len(ransac) < options.min_frames:
@@ -227,10 +248,10 @@ def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
             f'{options.ransac_threshold_px} px (at least {options.min_frames} needed); are the '
             'estimates and joint states of the same run, and K right?')
     inl = np.asarray(ransac, dtype=np.int64).ravel()
-    rvec, tvec = _refine(sp[inl], su[inl], k, rvec, tvec)
+    rvec, tvec = _refine(sp[inl], su[inl], k, d, rvec, tvec)
     for _ in range(3):
         t = transform_from_rt(rvec, tvec)
-        res = reprojection_residual_px(k, t, sp, su)
+        res = reprojection_residual_px(k, t, sp, su, d)
         med = float(np.median(res[inl]))
         mad = float(np.median(np.abs(res[inl] - med)))
         limit = min(options.ransac_threshold_px, med + options.mad_factor * 1.4826 * mad)
@@ -239,7 +260,7 @@ def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
             break
         same = np.array_equal(new, inl)
         inl = new
-        rvec, tvec = _refine(sp[inl], su[inl], k, rvec, tvec)
+        rvec, tvec = _refine(sp[inl], su[inl], k, d, rvec, tvec)
         if same:
             break
     t = transform_from_rt(rvec, tvec)
@@ -247,12 +268,12 @@ def solve_pnp(xyz_rcm_m: ArrayLike, uv_px: ArrayLike, k_matrix: ArrayLike,
     if np.any(depth <= 0):
         raise RegistrationError('the solution puts the marker behind the camera; the '
                                 'correspondences do not fit a camera looking at the PSM')
-    cond = condition_number(k, t, sp[inl])
+    cond = condition_number(k, t, sp[inl], d)
     if not math.isfinite(cond) or cond > options.max_condition:
         raise RegistrationError(f'the transform is ill-conditioned (condition number '
                                 f'{cond:.3g} > {options.max_condition:.3g}): move the '
                                 'instrument over more of the image and in depth')
-    residual = reprojection_residual_px(k, t, points, pixels)
+    residual = reprojection_residual_px(k, t, points, pixels, d)
     residual[~finite] = math.nan
     return Solution(T_cam_rcm=t, residual_px=residual, selected=selected,
                     inliers=selected[inl], condition_number=cond, geometry=geometry,
