@@ -22,13 +22,19 @@ from bag_pkg.metadata import read_metadata_file
 from bag_pkg.reader import BagReader
 from bag_pkg.recovery import recover_bag
 from bag_pkg.writer import BagWriter
+from common_pkg import contract
+from common_pkg.stamps import ns_to_stamp
 from mcap.writer import Writer
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import Image
+from tracker_pkg.core.synthetic_scene import render_scene, SyntheticScene
 from tracker_pkg.errors import TrackerError
+from tracker_pkg.image_conversion import fill_image_msg
 from tracker_pkg.retrack import retrack_bag
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import read_scoring_inputs
@@ -206,9 +212,31 @@ def db3_copy(good: Path, dst: Path) -> Path:
 LAYOUTS = {'split': split_copy, 'humble_v8': humble_copy, 'sqlite3': db3_copy}
 
 
+@pytest.fixture(scope='module')
+def tracked(good: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Return the good recording with 320x240 images of a band the tracker finds."""
+    path = tmp_path_factory.mktemp('layouts') / 'tracked'
+    topics, msgs = _contents(good)
+    with BagWriter(path) as writer:
+        for name, (msg_type, _) in topics.items():
+            writer.add_topic(name, msg_type)
+        for i, (topic, data, t_ns) in enumerate(msgs):
+            if topic == contract.IMAGE_TOPIC:
+                scene = SyntheticScene(center_px=(120.0 + 2 * i, 100.0 + i), angle_deg=20.0 + i,
+                                       band_length_px=30.0, shaft_width_px=10.0, width=320,
+                                       height=240)
+                image = Image()
+                fill_image_msg(image, render_scene(scene), 'rgb8')
+                image.header.stamp = ns_to_stamp(t_ns)
+                data = serialize_message(image)
+            writer.write(topic, data, t_ns, t_ns)
+    return path
+
+
 @pytest.mark.parametrize('layout', sorted(LAYOUTS))
-def test_other_layouts_score_and_retrack_as_the_original(good: Path, tmp_path: Path,
+def test_other_layouts_score_and_retrack_as_the_original(tracked: Path, tmp_path: Path,
                                                          layout: str) -> None:
+    good = tracked
     bag = LAYOUTS[layout](good, tmp_path / layout)
     want, got = read_scoring_inputs(good, show_progress=False), read_scoring_inputs(
         bag, show_progress=False)
@@ -221,7 +249,10 @@ def test_other_layouts_score_and_retrack_as_the_original(good: Path, tmp_path: P
     for source in (good, bag):
         stats[source] = retrack_bag(source, tmp_path / f'retracked_{source.name}')
     assert stats[bag].images == stats[good].images > 0
-    assert stats[bag].estimates == stats[good].estimates and not stats[bag].warnings
+    assert stats[bag].estimates == stats[good].estimates > 0 and not stats[bag].warnings
+    poses = [_contents(tmp_path / f'retracked_{source.name}')[1] for source in (good, bag)]
+    estimates = [[m for m in p if m[0] == contract.TRACKER_POSE_TOPIC] for p in poses]
+    assert estimates[0] == estimates[1]
 
 
 def test_unknown_chunk_compression_is_named_before_what_it_causes(good: Path,
