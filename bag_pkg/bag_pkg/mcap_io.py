@@ -260,6 +260,8 @@ class ScanResult:
     records: List[Tuple[int, int, int]] = field(default_factory=list)
     # Damaged byte ranges skipped by a resynchronising walk: (start, end, why).
     gaps: List[Tuple[int, int, str]] = field(default_factory=list)
+    # Gap start -> messages of the damaged chunk there, from the message indexes after the gap.
+    gap_messages: Dict[int, int] = field(default_factory=dict)
     valid_end: int = 0            # end of the last complete data-section record
     data_end_found: bool = False
     footer_found: bool = False
@@ -376,6 +378,7 @@ def _scan(data, what: str, resync: bool) -> ScanResult:
     pos = len(MAGIC)
     result.valid_end = pos
     last_chunk: Optional[ChunkInfo] = None
+    after_chunk_gap: Optional[int] = None
     while True:
         if pos == size:
             result.damage = result.damage or 'file ends without a summary (writer did not finish)'
@@ -428,6 +431,10 @@ def _scan(data, what: str, resync: bool) -> ScanResult:
                         result.schemas.setdefault(record.id, record)
                     elif opcode == OP_CHANNEL:
                         result.channels.setdefault(record.id, record)
+                    elif opcode == OP_MESSAGE_INDEX and after_chunk_gap is not None:
+                        # The indexes of the damaged chunk the gap began with: its count.
+                        result.gap_messages[after_chunk_gap] = (
+                            result.gap_messages.get(after_chunk_gap, 0) + len(record.records))
                     elif opcode == OP_MESSAGE_INDEX and last_chunk is not None:
                         last_chunk.message_index_offsets[record.channel_id] = pos
                         last_chunk.message_counts[record.channel_id] = len(record.records)
@@ -451,12 +458,16 @@ def _scan(data, what: str, resync: bool) -> ScanResult:
             if restart is None:
                 result.damage = why
                 break
+            why = why.replace('(file truncated)', '(a bad record length: valid records follow)')
             result.gaps.append((pos, restart, why))
             result.damage = result.damage or why
             last_chunk = None
+            after_chunk_gap = pos if result.damaged_opcode == OP_CHUNK else None
             result.damaged_opcode = None
             pos = restart
             continue
+        if opcode != OP_MESSAGE_INDEX:
+            after_chunk_gap = None
         result.records.append((pos, opcode, end))
         result.valid_end = end
         result.damaged_opcode = None

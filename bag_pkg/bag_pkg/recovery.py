@@ -215,12 +215,16 @@ def _lost(plan: _Plan, report: RecoveryReport, cut_tail: Optional[int], size: in
         report.bytes_lost += chunk.length
     for start, end, _ in plan.scan.gaps:
         report.bytes_lost += end - start
-        report.lost_unknown_chunks += 1   # what the damaged bytes held cannot be told
+        if start in plan.scan.gap_messages:   # a damaged chunk whose indexes survived
+            report.messages_lost += plan.scan.gap_messages[start]
+            report.chunks_dropped += 1
+        else:
+            report.lost_unknown_chunks += 1   # what the damaged bytes held cannot be told
     if cut_tail is not None:
         report.bytes_lost += size - cut_tail
         if plan.scan.damaged_opcode in (mcap_io.OP_CHUNK, mcap_io.OP_MESSAGE):
             report.lost_unknown_chunks += 1
-    report.chunks_dropped = len(plan.bad_chunks) + int(
+    report.chunks_dropped += len(plan.bad_chunks) + int(
         cut_tail is not None and plan.scan.damaged_opcode == mcap_io.OP_CHUNK)
 
 

@@ -215,7 +215,8 @@ def test_a_bad_record_length_in_the_middle_loses_only_that_chunk(tmp_path: Path)
     original = bytes(data)
     report = recover_bag(bag)
     assert len(scan.chunks) >= 20 and lost > 0
-    assert report.messages_kept == 300 - lost and report.messages_lost == 0
+    assert report.messages_kept == 300 - lost and report.messages_lost == lost
+    assert report.chunks_dropped == 1 and report.lost_unknown_chunks == 0
     assert report.gaps and report.gaps[0][0] == victim.offset
     assert report.damaged_copy.read_bytes() == original   # nothing destroyed
     got = _read_all(bag)
