@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
+import os
+import statistics
 import sys
 import time
 from typing import Any
@@ -46,16 +48,24 @@ def scenario_with(effects: dict[str, Any], width: int, height: int) -> Scenario:
 
 
 def bench_effect(scenario: Scenario, frames: int) -> dict[str, float]:
-    """Return ms per frame of Simulator.step and of its render + post-processing part."""
+    """
+    Return ms per frame of Simulator.step: wall (median, minimum) and CPU time (mean).
+
+    On a shared machine the wall time grows with the other jobs; the process's CPU time per
+    frame (every thread, llvmpipe's included) and the minimum wall time grow much less.
+    """
     with Simulator(scenario) as sim:
         for _ in range(30):  # into the motion, past the first-render set-up
             sim.step()
-        render_s = 0.0
-        start = time.perf_counter()
+        step_s = []
+        cpu_start = time.process_time()
         for _ in range(frames):
-            render_s += sim.step().render_s
-        wall = time.perf_counter() - start
-    return {'step_ms': 1e3 * wall / frames, 'render_ms': 1e3 * render_s / frames}
+            start = time.perf_counter()
+            sim.step()
+            step_s.append(time.perf_counter() - start)
+        cpu_s = time.process_time() - cpu_start
+    return {'step_ms_median': 1e3 * statistics.median(step_s),
+            'step_ms_min': 1e3 * min(step_s), 'cpu_ms_mean': 1e3 * cpu_s / frames}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,13 +86,17 @@ def run(args: argparse.Namespace) -> int:
     for name, keys in EFFECTS:
         print(f'timing {name} ...', file=sys.stderr, flush=True)
         results[name] = bench_effect(scenario_with(keys, args.width, args.height), args.frames)
-    base = results[EFFECTS[0][0]]['render_ms']
-    rows = [(name, f'{r["step_ms"]:.1f}', f'{r["render_ms"]:.1f}',
-             f'{r["render_ms"] - base:+.1f}') for name, r in results.items()]
-    table = text_table(rows, ('effect', 'step ms', 'render+post ms', 'added ms'), rule=True,
-                       right=(1, 2, 3))
-    return report(f'camera effects, {args.width}x{args.height}, {args.frames} frames each\n'
-                  + table, results, args.json)
+    base = results[EFFECTS[0][0]]
+    rows = [(name, f'{r["step_ms_median"]:.1f}', f'{r["step_ms_min"]:.1f}',
+             f'{r["step_ms_min"] - base["step_ms_min"]:+.1f}', f'{r["cpu_ms_mean"]:.1f}',
+             f'{r["cpu_ms_mean"] - base["cpu_ms_mean"]:+.1f}')
+            for name, r in results.items()]
+    table = text_table(rows, ('effect', 'wall median', 'wall min', 'added (min)', 'CPU',
+                              'added (CPU)'), rule=True, right=(1, 2, 3, 4, 5))
+    load = os.getloadavg()[0]
+    return report(f'camera effects, {args.width}x{args.height}, {args.frames} frames each, '
+                  f'ms per frame (Simulator.step), load average {load:.1f}\n' + table,
+                  results, args.json)
 
 
 def main(argv: list[str] | None = None) -> int:
