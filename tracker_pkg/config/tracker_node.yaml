@@ -53,4 +53,5 @@
     filter_max_coast_frames: 5  # filter: frames predicted without a measurement before lost
     gate_area_factor: 3.0  # a candidate's area within this factor of the band's
     gate_min_radius_px: 30.0  # smallest candidate window around the prediction (px)
-    refuse_partial: true  # refuse a band touching the image border (coast on the prediction)
+    partial_policy: 'model'  # a band on the image border: model (centre from its visible end) or refuse
+    partial_sigma_scale: 4.0  # a partial band's measurement standard deviation over a full band's

@@ -2,7 +2,7 @@
 import cv2
 import numpy as np
 import pytest
-from tracker_pkg.core.estimator import Estimator, LOST, PREDICTED, TRACKED
+from tracker_pkg.core.estimator import Estimator, EstimatorConfig, LOST, PREDICTED, TRACKED
 from tracker_pkg.core.synthetic_scene import BAND_RGB, render_scene, SHAFT_RGB, SyntheticScene
 from tracker_pkg.core.tracker import Tracker, TrackerConfig
 from tracker_pkg.estimate_messages import parse_status_values, STATUS_KEYS, status_values
@@ -76,20 +76,36 @@ def test_a_distractor_while_the_band_hides_is_never_taken():
     assert np.hypot(*(np.array(out[39].pose_uv_angle[:2]) - _centre(39))) < 2.0
 
 
-def test_a_band_on_the_image_border_is_partial_and_refused():
-    e = _estimator()
-    out = []
-    for i in range(20):
-        # The band slides left at 6 px a frame until it leaves the image.
-        out.append(e.step(i * DT_NS, _frame(i, centre=(120.0 - 6.0 * i, 240.0))))
+def _sliding(i: int) -> np.ndarray:
+    """Return frame i of a band sliding left at 6 px a frame until it leaves the image."""
+    # Band length over shaft width as the model's (0.02 m over 2 x 0.0042 m).
+    scene = SyntheticScene(center_px=(120.0 - 6.0 * i, 240.0), angle_deg=90.0,
+                           band_length_px=14.0 * 0.02 / 0.0084)
+    return render_scene(scene)
+
+
+@pytest.mark.parametrize('policy', ['model', 'refuse'])
+def test_a_band_on_the_image_border_is_partial(policy):
+    e = Estimator(Tracker(FLAT, K), EstimatorConfig(partial_policy=policy))
+    out = [e.step(i * DT_NS, _sliding(i)) for i in range(21)]
     cut = [i for i, o in enumerate(out) if o.raw.found and o.raw.partial]
     assert cut, 'the band never touched the border'
-    first = out[cut[0]]
-    assert first.status == PREDICTED and not first.accepted
-    assert first.refused_reason.startswith('partial')
     assert all(not o.raw.partial for o in out[:cut[0]])
-    # The prediction keeps the band's own motion, not the visible part's centroid.
-    assert abs(first.pose_uv_angle[0] - (120.0 - 6.0 * cut[0])) < 2.0
+    for i in cut[:2]:
+        o = out[i]
+        truth_u = 120.0 - 6.0 * i
+        # The visible part's own centre is off by half of what is cut.
+        assert o.pose_uv_angle is not None
+        assert abs(o.pose_uv_angle[0] - truth_u) < 2.5, (i, o.pose_uv_angle, truth_u)
+        if policy == 'model':
+            assert o.status == TRACKED and o.accepted
+            assert o.refused_reason == 'partial: centre from the model'
+        else:
+            assert o.status == PREDICTED and not o.accepted
+            assert o.refused_reason.startswith('partial')
+    # Measured: the visible centroid is 8.5 px off on the third cut frame, the model 0.9 px.
+    third = out[cut[2]]
+    assert abs(third.raw.centroid_px[0] - (120.0 - 6.0 * cut[2])) > 3.0
 
 
 def test_status_values_round_trip():

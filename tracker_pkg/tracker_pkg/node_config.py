@@ -21,7 +21,7 @@ from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
 from common_pkg.errors import ParameterError, YamlInputError
 from common_pkg.params import check_values, ParamSpec
 from common_pkg.yaml_io import load_yaml
-from tracker_pkg.core.estimator import EstimatorConfig
+from tracker_pkg.core.estimator import EstimatorConfig, PARTIAL_POLICIES
 from tracker_pkg.core.motion_filter import FilterConfig
 from tracker_pkg.core.projection import load_calibration, PROJECTIONS
 from tracker_pkg.core.segmentation import HsvRange, MORPH_OPS
@@ -125,8 +125,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               1.01, 100.0),
     ParamSpec('gate_min_radius_px', _E.min_gate_radius_px,
               'smallest candidate window around the prediction (px)', 1.0, 4096.0),
-    ParamSpec('refuse_partial', _E.refuse_partial,
-              'refuse a band touching the image border (coast on the prediction)'),
+    ParamSpec('partial_policy', _E.partial_policy,
+              'a band touching the image border: model (centre from its visible end and '
+              'length) or refuse (coast on the prediction)', choices=PARTIAL_POLICIES),
+    ParamSpec('partial_sigma_scale', _E.partial_sigma_scale,
+              "a partial band's measurement standard deviation over a full band's",
+              1.0, 100.0),
 )
 PARAMETERS_BY_NAME = {p.name: p for p in PARAMETERS}
 
@@ -230,7 +234,8 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     estimator = EstimatorConfig(
         motion=filt, gate_radius_sigmas=_E.gate_radius_sigmas,
         min_gate_radius_px=v['gate_min_radius_px'], area_factor=v['gate_area_factor'],
-        confirm_frames=_E.confirm_frames, refuse_partial=v['refuse_partial'],
+        confirm_frames=_E.confirm_frames, partial_policy=v['partial_policy'],
+        partial_sigma_scale=v['partial_sigma_scale'],
         depth_rel_sigma=_E.depth_rel_sigma)
     return NodeConfig(
         image_topic=v['image_topic'], camera_info_topic=v['camera_info_topic'],

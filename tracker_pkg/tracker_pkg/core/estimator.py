@@ -5,7 +5,12 @@ The tracker with a conscience: each frame's measurement gated, filtered, and giv
 measurement is worth:
 
 - a band touching the image border is `partial`: its visible centroid is not the band's
-  centre, so the measurement is refused (the frame coasts on the prediction);
+  centre. With partial_policy `model` the centre is rebuilt from the visible end away from the
+  border and the band's length in pixels (band_length_m x fx / depth, the depth of the last
+  full band), and fused with a larger standard deviation (partial_sigma_scale); with `refuse`
+  (or without a camera matrix or a visible end) the measurement is refused and the frame
+  coasts on the prediction;
+- a prediction that leaves the picture ends the track (lost: the band is out of view);
 - a measurement too far from the motion filter's prediction (a jump to a distractor, a
   180-degree flip: MotionFilter's gate) is refused;
 - while the filter coasts, the tracker takes only a blob near the prediction and of the
@@ -39,6 +44,9 @@ from tracker_pkg.core.tracker import Expectation, Tracker, TrackResult
 # Variance given to the rotations about the optical x and y axes: the tracker does not
 # measure them (rad^2; large means unknown to a consumer of PoseWithCovariance).
 UNMEASURED_ROTATION_VAR = 1.0e6
+PARTIAL_POLICIES = ('model', 'refuse')
+# A partial band shorter than this fraction of its length is refused (axis and end unreliable).
+PARTIAL_MIN_VISIBLE = 0.5
 
 
 @dataclass(frozen=True)
@@ -62,7 +70,8 @@ class EstimatorConfig:
     reacquire_area_factor: float = 2.0
     reacquire_speed_px_s: float = 600.0
     confirm_frames: int = 1
-    refuse_partial: bool = True
+    partial_policy: str = 'model'
+    partial_sigma_scale: float = 4.0
     depth_rel_sigma: float = 0.05
 
 
@@ -90,6 +99,10 @@ class Estimate:
     filtered_xyz_m: tuple[float, float, float] | None = None
     covariance_6x6: tuple[float, ...] | None = None
     depth_m: float = math.nan
+
+
+def _inside(uv: tuple[float, float] | None, width: int, height: int) -> bool:
+    return uv is not None and 0.0 <= uv[0] <= width - 1 and 0.0 <= uv[1] <= height - 1
 
 
 class Estimator:
@@ -153,13 +166,21 @@ class Estimator:
         raw = self.tracker.track(rgb)
         z = None
         reason = ''
+        sigma_scale = 1.0
         if raw.found:
             z = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
             if self.faithful:
                 est = f.step(t_ns, z)
-                return self._answer(t_ns, raw, est, True, '')
-            if raw.partial and c.refuse_partial:
-                z, reason = None, 'partial: the band touches the image border'
+                return self._answer(t_ns, raw, est, True, '', z)
+            if raw.partial:
+                centre = (self._partial_centre(raw, rgb.shape[1], rgb.shape[0])
+                          if c.partial_policy == 'model' else None)
+                if centre is None:
+                    z, reason = None, 'partial: the band touches the image border'
+                else:
+                    z = (centre[0], centre[1], raw.angle_deg)
+                    reason = 'partial: centre from the model'
+                    sigma_scale = c.partial_sigma_scale
             elif self._area_px > 0.0 and not (
                     self._area_px / c.area_factor <= raw.band_area_px
                     <= self._area_px * c.area_factor):
@@ -180,21 +201,65 @@ class Estimator:
                     return self._answer(t_ns, raw, est, False, 'tentative: to be confirmed')
             self._tentative = None
         if z is not None and was_active:
-            passes, nis = f.gate(t_ns, z)
+            passes, nis = f.gate(t_ns, z, sigma_scale)
             if not passes:
                 z, reason = None, f'gate: too far from the prediction (NIS {nis:.1f})'
-        est = f.step(t_ns, z)
+        est = f.step(t_ns, z, sigma_scale)
+        if est.status == PREDICTED and not _inside(est.position_px, rgb.shape[1], rgb.shape[0]):
+            # A prediction out of the picture is a band out of view: lost, not a pose.
+            f.reset()
+            est = FilterEstimate(status=LOST, t_ns=t_ns, nis=est.nis)
+            if f.keep_history:
+                f.history[-1] = replace(f.history[-1], x=np.empty(0), p=np.empty(0),
+                                        x_pred=np.empty(0), p_pred=np.empty(0), estimate=est)
         accepted = z is not None and est.measured
-        if accepted:
+        if accepted and not raw.partial:
+            # The size and depth models learn from full bands only.
             self._area_px = (raw.band_area_px if self._area_px <= 0.0
                              else 0.9 * self._area_px + 0.1 * raw.band_area_px)
             if raw.xyz_m is not None:
                 self._depth_m = raw.xyz_m[2]
-            self._last_seen = (t_ns, raw.centroid_px[0], raw.centroid_px[1])
+        if accepted:
+            self._last_seen = (t_ns, z[0], z[1])
         elif raw.found:
             # Never keep searching around a refused blob.
             self.tracker.forget_search_box()
-        return self._answer(t_ns, raw, est, accepted, reason)
+        return self._answer(t_ns, raw, est, accepted, reason, z)
+
+    def _partial_centre(self, raw: TrackResult, width: int, height: int
+                        ) -> tuple[float, float] | None:
+        """
+        Return the band's centre rebuilt from its visible end and its length (None: cannot).
+
+        The visible part's rectangle gives its two ends along the axis; the one nearer the
+        image border is cut, the other is the band's real end, and the centre lies half a band
+        length from it toward the cut end.
+        """
+        k = self.tracker.camera_matrix
+        if (k is None or raw.band_corners_px is None or raw.direction is None
+                or not (self._depth_m > 0.0) or self._area_px <= 0.0):
+            return None
+        length_px = self.tracker.config.band_length_m * float(k[0, 0]) / self._depth_m
+        d = np.asarray(raw.direction, dtype=np.float64)
+        c = np.asarray(raw.centroid_px, dtype=np.float64)
+        s = (np.asarray(raw.band_corners_px, dtype=np.float64) - c) @ d
+        ends = (c + s.max() * d, c + s.min() * d)
+
+        def border_distance(p: NDArray[np.float64]) -> float:
+            return float(min(p[0], p[1], width - 1 - p[0], height - 1 - p[1]))
+        keep, cut = sorted(ends, key=border_distance, reverse=True)
+        span = cut - keep
+        n = float(np.hypot(*span))
+        if n < 1e-6:
+            return None
+        if n >= length_px:
+            # The whole band is in the picture after all: its own centre.
+            return float(c[0]), float(c[1])
+        if n < PARTIAL_MIN_VISIBLE * length_px:
+            # Too little of it left to trust its axis and its visible end.
+            return None
+        centre = keep + span / n * (0.5 * length_px)
+        return float(centre[0]), float(centre[1])
 
     def _reacquire_refusal(self, t_ns: int, raw: TrackResult) -> str:
         """Return why a candidate after a loss is refused (empty: it may be the band)."""
@@ -221,15 +286,19 @@ class Estimator:
         return du * du + dv * dv <= self.config.min_gate_radius_px ** 2 and dang < 45.0
 
     def _answer(self, t_ns: int, raw: TrackResult, est: FilterEstimate, accepted: bool,
-                reason: str) -> Estimate:
+                reason: str, z: tuple[float, float, float] | None = None) -> Estimate:
         status = est.status
         if status == LOST:
             e = Estimate(t_ns=t_ns, raw=raw, filtered=est, status=LOST, confidence=0.0,
                          accepted=False, refused_reason=reason)
         else:
-            if status == TRACKED and accepted:
+            if status == TRACKED and accepted and z is not None and not raw.partial:
                 pose = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
                 pose_xyz = raw.xyz_m
+            elif status == TRACKED and accepted and z is not None:
+                # A partial band: the centre rebuilt from the model.
+                pose = z
+                pose_xyz = self.tracker.position_m(z[0], z[1], self._depth_m)
             else:
                 u, v = est.position_px
                 pose = (u, v, est.angle_deg)
