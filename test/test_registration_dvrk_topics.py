@@ -134,8 +134,8 @@ def test_dvrk_topic_set_through_retrack_register_truth_and_score(
     reg = read_registration(reg_file)
     dt_m, dr_deg = transform_error(reg.T_cam_rcm, t_ref)
     # measured on this 20 s recording: 0.28 mm, 0.17 deg, 0.58 px (targets 1 mm, 0.3 deg, 1 px)
-    assert dt_m < 1.0e-3 and dr_deg < 0.3
-    assert reg.stats['reprojection_rmse_px'] < 1.0
+    assert dt_m < 0.5e-3 and dr_deg < 0.25
+    assert reg.stats['reprojection_rmse_px'] < 0.8
     assert reg.stats['frames_matched'] == frames
     assert (tmp_path / 'plots' / 'registration_residual.png').stat().st_size > 0
     assert (tmp_path / 'plots' / 'registration_image_path.png').stat().st_size > 0
@@ -148,8 +148,8 @@ def test_dvrk_topic_set_through_retrack_register_truth_and_score(
     chain = _score(chain_bag, tmp_path / 'score_chain', capsys)
     assert registered['frames']['matched'] == frames
     for key in ('x', 'y', 'angle', 'overall'):
-        # measured: within 0.01 % (target 0.5 %)
-        assert abs(registered['r2_percent'][key] - chain['r2_percent'][key]) < 0.5, key
+        # measured: within 0.005 % (target 0.5 %)
+        assert abs(registered['r2_percent'][key] - chain['r2_percent'][key]) < 0.05, key
 
 
 def test_registration_with_noisy_tracked_pixels(recording: tuple) -> None:
@@ -166,4 +166,4 @@ def test_registration_with_noisy_tracked_pixels(recording: tuple) -> None:
         uv[out] += rng.uniform(10.0, 50.0, (len(out), 2)) * rng.choice([-1, 1], (len(out), 2))
         solution = solve_pnp(data.xyz_rcm_m, uv, data.k_matrix)
         worst_m = max(worst_m, transform_error(solution.T_cam_rcm, t_ref)[0])
-    assert worst_m < 2.0e-3  # measured: 0.65 mm at worst over 10 seeds (target 2 mm)
+    assert worst_m < 1.0e-3  # measured: 0.65 mm at worst over 10 seeds (target 2 mm)
