@@ -37,10 +37,26 @@ def mask_from_segmentation(all_seg: NDArray[np.int32], band_seg: NDArray[np.int3
     geom = int(mujoco.mjtObj.mjOBJ_GEOM)
     visible = (all_seg[..., 0] == band_geom) & (all_seg[..., 1] == geom)
     footprint = (band_seg[..., 0] == band_geom) & (band_seg[..., 1] == geom)
-    mask = np.zeros(all_seg.shape[:2], dtype=np.uint8)
+    return mask_from_pixels(visible, footprint)
+
+
+def mask_from_pixels(visible: NDArray[np.bool_], footprint: NDArray[np.bool_]
+                     ) -> NDArray[np.uint8]:
+    """Return the mask of the band's visible pixels and its whole footprint."""
+    mask = np.zeros(visible.shape, dtype=np.uint8)
     mask[footprint] = HIDDEN
     mask[visible] = VISIBLE
     return mask
+
+
+def id_colour(scene: mujoco.MjvScene, geom_id: int) -> tuple[int, int, int] | None:
+    """Return the RGB that MuJoCo's id-colour render gives a model geom (None: not drawn)."""
+    geom = int(mujoco.mjtObj.mjOBJ_GEOM)
+    for g in scene.geoms[:scene.ngeom]:
+        if g.objtype == geom and g.objid == geom_id and g.segid >= 0:
+            code = g.segid + 1  # 0 is the background
+            return code & 0xFF, (code >> 8) & 0xFF, (code >> 16) & 0xFF
+    return None
 
 
 class MarkerMaskRenderer:
@@ -65,6 +81,7 @@ class MarkerMaskRenderer:
         self._fovy_deg = fovy_deg
         self._maps = None if source_map is None else (
             source_map[..., 0].astype(np.float32), source_map[..., 1].astype(np.float32))
+        self._buffer = np.empty((renderer.height, renderer.width, 3), dtype=np.uint8)
         self._all = _option((SHOWN_GROUP, BAND_GROUP))
         self._band = _option((BAND_GROUP,))
 
@@ -80,18 +97,36 @@ class MarkerMaskRenderer:
         finally:
             m.cam_fovy[self._camera_id] = fovy_deg
 
+    def _band_pixels(self, data: mujoco.MjData, option: mujoco.MjvOption
+                     ) -> NDArray[np.bool_]:
+        """Return where the band is in an id-colour render with the given geom groups."""
+        r = self._renderer
+        self._update(data, option)
+        colour = id_colour(r.scene, self.band_geom)
+        flags = r.scene.flags
+        saved = flags.copy()
+        # the id colours read as an rgb8 image: the renderer's own int32 segmentation output
+        # adds a per-pixel lookup in Python for the one id needed here; no shadows,
+        # reflections, skybox or fog, which an id render does not show
+        flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
+        flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
+        for off in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                    mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_FOG):
+            flags[off] = 0
+        try:
+            rgb = r.render(out=self._buffer)
+        finally:
+            np.copyto(flags, saved)
+        if colour is None:
+            return np.zeros(rgb.shape[:2], dtype=bool)
+        return (rgb[..., 0] == colour[0]) & (rgb[..., 1] == colour[1]) \
+            & (rgb[..., 2] == colour[2])
+
     def render(self, data: mujoco.MjData) -> NDArray[np.uint8]:
         """Return the mask (H x W, uint8, top row first) of the current state."""
-        r = self._renderer
-        r.enable_segmentation_rendering()
-        try:
-            self._update(data, self._all)
-            all_seg = r.render()
-            self._update(data, self._band)
-            band_seg = r.render()
-        finally:
-            r.disable_segmentation_rendering()
-        mask = mask_from_segmentation(all_seg, band_seg, self.band_geom)
+        visible = self._band_pixels(data, self._all)
+        footprint = self._band_pixels(data, self._band)
+        mask = mask_from_pixels(visible, footprint)
         if self._maps is not None:
             mask = cv2.remap(mask, self._maps[0], self._maps[1], cv2.INTER_NEAREST,
                              borderMode=cv2.BORDER_CONSTANT, borderValue=ABSENT)

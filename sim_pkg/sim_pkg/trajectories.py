@@ -91,6 +91,8 @@ class CircleParams:
     roll_amplitude_rad: float = 1.0
     ramp_s: float = 2.0
     speed: float = 1.0  # time scale, as for every preset
+    yaw_centre_rad: float = 0.0  # the curve's centre (e.g. to point the shaft at the camera)
+    pitch_centre_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,8 @@ class Figure8Params:
     roll_amplitude_rad: float = 1.0
     ramp_s: float = 2.0
     speed: float = 1.0  # time scale, as for every preset
+    yaw_centre_rad: float = 0.0  # the curve's centre (e.g. to point the shaft at the camera)
+    pitch_centre_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -148,7 +152,8 @@ def params_from_dict(preset: str, values: dict[str, Any], where: str = '') -> An
         if not ok:
             raise TrajectoryError(f'{where}trajectory.params.{key} must be {want.__name__}, '
                                   f'got {value!r}')
-        if isinstance(value, (int, float)) and key != 'jitter_rad' and value < 0:
+        if isinstance(value, (int, float)) and key != 'jitter_rad' and \
+                not key.endswith('_centre_rad') and value < 0:
             raise TrajectoryError(f'{where}trajectory.params.{key} must be >= 0, got {value!r}')
         out[key] = float(value) if want is float else value
     params = cls(**out)
@@ -279,12 +284,12 @@ class PeriodicTrajectory:
         phi = _ramped_phase(t, p.period_s, p.ramp_s)
         env = _ramp(t, p.ramp_s)
         out = np.tile(CENTRE, (t.shape[0], 1))
-        out[:, 0] = p.yaw_amplitude_rad * np.sin(phi)
+        out[:, 0] = p.yaw_centre_rad + p.yaw_amplitude_rad * np.sin(phi)
         if self.harmonic == 1:
             # the pitch radius fades in, so the circle starts at rest at the centre
-            out[:, 1] = p.pitch_amplitude_rad * env * np.cos(phi)
+            out[:, 1] = p.pitch_centre_rad + p.pitch_amplitude_rad * env * np.cos(phi)
         else:
-            out[:, 1] = p.pitch_amplitude_rad * np.sin(2.0 * phi)
+            out[:, 1] = p.pitch_centre_rad + p.pitch_amplitude_rad * np.sin(2.0 * phi)
         out[:, 2] = p.insertion_m
         out[:, 3] = p.roll_amplitude_rad * np.sin(0.5 * phi)
         out[:, 4] = 0.4 * np.sin(phi + 0.5)

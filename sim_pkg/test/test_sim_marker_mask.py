@@ -88,3 +88,21 @@ def test_mask_is_off_unless_asked():
         assert sim.step().marker_mask is None
         with pytest.raises(Exception, match='marker_mask'):
             sim.render_marker_mask()
+
+
+def _green(rgb):
+    return (rgb[..., 1] > 120) & (rgb[..., 0] < 80) & (rgb[..., 2] < 80)
+
+
+def test_mask_follows_the_lens_distortion_of_the_published_image():
+    # the ECM turned so that the band is off-centre, where the lens moves it most
+    ecm = {'joint_positions': {'yaw': 0.25, 'pitch': 0.15, 'insertion': 0.05, 'roll': 0.0}}
+    plain, _, _, _ = _first_mask(_scenario(ecm=ecm))
+    lens = dict(SIZE, distortion=[-0.35, 0.12, 0.0, 0.0, 0.0])
+    mask, rgb, _, _ = _first_mask(_scenario(camera=lens, ecm=ecm))
+    green = _green(rgb)
+    assert not np.array_equal(mask, plain)  # the band moved with the lens
+    # the distorted image's green pixels are the distorted mask's, not the ideal one's
+    assert (green & (mask == 255)).sum() >= 0.95 * green.sum()  # measured 297 of 297
+    assert (green & (plain == 255)).sum() < 0.9 * green.sum()  # measured 246 of 297
+    assert set(np.unique(mask)) <= {0, 255}

@@ -6,6 +6,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -38,13 +39,14 @@ def probe():
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     got: dict[str, list] = {k: [] for k in ('clock', 'psm', 'jaw', 'ecm', 'info', 'image',
-                                            'diag')}
+                                            'mask', 'diag')}
     topics = [('clock', Clock, '/clock', RELIABLE),
               ('psm', JointState, '/PSM1/measured_js', RELIABLE),
               ('jaw', JointState, '/PSM1/jaw/measured_js', RELIABLE),
               ('ecm', JointState, '/ECM/measured_js', RELIABLE),
               ('info', CameraInfo, '/ECM/camera/camera_info', RELIABLE),
               ('image', Image, '/ECM/camera/image_raw', qos_profile_sensor_data),
+              ('mask', Image, '/PSM1/truth/marker_mask', RELIABLE),
               ('diag', DiagnosticArray, '/diagnostics', RELIABLE)]
     got['psm_wall'] = []
 
@@ -84,7 +86,7 @@ def test_every_topic_every_frame_with_the_frame_stamp(probe):
     out, err = proc.communicate()
     assert proc.returncode == 0, err.decode()
     expected = [round(k * 1e9 / 30.0) for k in range(1, 46)]
-    for key in ('clock', 'psm', 'jaw', 'ecm', 'info'):
+    for key in ('clock', 'psm', 'jaw', 'ecm', 'info', 'mask'):
         stamps = [_ns(m.clock if key == 'clock' else m.header.stamp) for m in got[key]]
         assert stamps == expected, key
     # real_time_factor 1 caps the pace: 44 frame periods take at least about 44 / 30 s
@@ -101,6 +103,14 @@ def test_every_topic_every_frame_with_the_frame_stamp(probe):
     img = got['image'][-1]
     assert (img.width, img.height, img.encoding, img.step) == (320, 240, 'rgb8', 960)
     assert img.header.frame_id == 'ECM_camera_optical' and len(img.data) == 320 * 240 * 3
+    # the visibility mask of every image, with its stamp, size and frame
+    masks = {_ns(m.header.stamp): m for m in got['mask']}
+    for image in got['image']:
+        mask = masks[_ns(image.header.stamp)]
+        assert (mask.width, mask.height, mask.encoding, mask.step) == (320, 240, 'mono8', 320)
+        assert mask.header.frame_id == image.header.frame_id
+    pixels = np.frombuffer(bytes(masks[expected[-1]].data), dtype=np.uint8)
+    assert set(np.unique(pixels)) <= {0, 128, 255} and (pixels == 255).sum() > 50
     info = got['info'][-1]
     assert info.header.frame_id == 'ECM_camera_optical'
     assert (info.width, info.height, info.distortion_model) == (320, 240, 'plumb_bob')

@@ -107,6 +107,25 @@ def test_scope_light_intensity_colour_and_falloff():
     assert _mean(falloff) < _mean(base) - 5
 
 
+def test_side_light_shadow_of_an_object_falls_on_the_band():
+    # a plate between the side light (right of the lens) and the band, off the camera's ray
+    plate = {'kind': 'gauze', 'shape': 'box', 'size_m': [0.0005, 0.012, 0.012],
+             'frame': 'marker', 'xyz_m': [0.03, -0.003, -0.017]}
+    green = {}
+    for shadows in (False, True):
+        light = {'side_light': {'enabled': True, 'intensity': 1.5, 'castshadow': shadows,
+                                'pos_m': [0.1, 0.0, 0.05], 'aim_m': [0.0, 0.01, 0.11],
+                                'cutoff_deg': 30.0}}
+        lit = _frames(_scenario(lighting=light), 1, marker_mask=True)[0]
+        shaded = _frames(_scenario(lighting=light, scene={'objects': [plate]}), 1,
+                         marker_mask=True)[0]
+        band = (lit.marker_mask == 255) & (shaded.marker_mask == 255)
+        assert band.sum() > 20  # the plate does not hide the band from the camera
+        green[shadows] = (_mean(lit.rgb[..., 1], band), _mean(shaded.rgb[..., 1], band))
+    assert green[False][0] == green[False][1]  # no shadow without castshadow
+    assert green[True][1] < green[True][0] - 20  # measured 223 -> 190
+
+
 def test_materials_and_seeded_texture():
     base = _frames(_scenario(), 1)[0].rgb
     tex = {'materials': {'tissue': {'texture': 'noise', 'texture_contrast': 0.5,

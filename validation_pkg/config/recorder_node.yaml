@@ -14,6 +14,7 @@
       - /ECM/measured_js
       - /PSM1/truth/marker_pose
       - /PSM1/truth/tool_tip_pose
+      - /PSM1/truth/marker_mask
       - /PSM1/tracker/marker_pose
       - /PSM1/tracker/marker_pose_cov
       - /PSM1/tracker/status
