@@ -262,6 +262,8 @@ class SimNode(Node):
         values = {
             'frames_published': s.frames_total, 'frames_total': self.n_frames,
             'frames_dropped': self.sim.frames_dropped,
+            # what an image consumer can expect: the frames whose image was not dropped
+            'images_published': s.frames_total - self.sim.frames_dropped,
             'fps': f'{s.fps:.2f}', 'render_ms_mean': f'{s.render_ms_mean:.2f}',
             'render_ms_max': f'{s.render_ms_max:.2f}',
             'publish_ms_mean': f'{s.publish_ms_mean:.2f}',

@@ -192,8 +192,9 @@ def test_node_publishes_d_and_counts_dropped_frames():
                              ('psm', node.pub_psm), ('diag', node.pub_diag)):
                 pub.publish = published[key].append
             frames = [node.sim.step() for _ in range(60)]
-            for frame in frames:
+            for frame in frames:  # what _on_frame does, without its pacing
                 node._publish(frame)
+                node.stats.record(frame.t_ns * 1e-9, frame.render_s, 0.0)
             node._on_diagnostics()
         finally:
             node.destroy_node()
@@ -205,3 +206,4 @@ def test_node_publishes_d_and_counts_dropped_frames():
     assert len(published['image']) == len(published['info']) == 60 - n_dropped
     values = {kv.key: kv.value for kv in published['diag'][-1].status[0].values}
     assert values['frames_dropped'] == str(n_dropped)
+    assert values['images_published'] == str(len(published['image']))
