@@ -146,3 +146,17 @@ def test_the_paper_method_is_published_as_measured():
             assert o.status == TRACKED and o.pose_uv_angle == (*r.centroid_px, r.angle_deg)
         else:
             assert o.status == LOST and o.pose_uv_angle is None
+
+
+def test_a_band_half_hidden_in_front_is_refused_not_followed():
+    e = _estimator()
+    for i in range(12):
+        e.step(i * DT_NS, _frame(i))
+    rgb = _frame(12)
+    # Something grey in front of the band's tip half: the visible centroid moves off.
+    u, v = _centre(12)
+    cv2.circle(rgb, (int(u + 12), int(v - 7)), 16, (205, 120, 135), -1)
+    o = e.step(12 * DT_NS, rgb)
+    assert o.raw.found and o.raw.band_area_px < 0.7 * e._area_px
+    assert o.status == PREDICTED and o.refused_reason.startswith('occluded')
+    assert np.hypot(*(np.array(o.pose_uv_angle[:2]) - _centre(12))) < 1.0

@@ -56,7 +56,8 @@ class EstimatorConfig:
 
     gate_radius_sigmas: the candidate window's radius in standard deviations of the predicted
     position (at least min_gate_radius_px). area_factor: a candidate's area within this factor
-    of the last accepted band's while tracking, reacquire_area_factor after a loss, when the
+    of the last accepted band's while tracking (below occluded_area_fraction of it the band is
+    taken as partly hidden and refused), reacquire_area_factor after a loss, when the
     candidate must also lie within reacquire_speed_px_s x the time since the band was last
     seen of where it was (the band cannot have moved farther). depth_rel_sigma: the depth's
     relative standard deviation (the band-width depth), for the z variance of the 6x6
@@ -67,6 +68,7 @@ class EstimatorConfig:
     gate_radius_sigmas: float = 4.0
     min_gate_radius_px: float = 30.0
     area_factor: float = 3.0
+    occluded_area_fraction: float = 0.7
     reacquire_area_factor: float = 2.0
     reacquire_speed_px_s: float = 600.0
     confirm_frames: int = 1
@@ -185,6 +187,10 @@ class Estimator:
                     self._area_px / c.area_factor <= raw.band_area_px
                     <= self._area_px * c.area_factor):
                 z, reason = None, "size: the blob is not the band's size"
+            elif f.gating and raw.band_area_px < c.occluded_area_fraction * self._area_px:
+                # Part of the band is hidden (in front of it, not the border): its centroid
+                # slides toward the visible part; coast on the motion until it is whole again.
+                z, reason = None, 'occluded: the band is smaller than its size model'
         was_active = f.active
         if z is not None and not was_active and self._area_px > 0.0:
             reason = self._reacquire_refusal(t_ns, raw)

@@ -15,7 +15,8 @@ Each frame is one of:
   Gaussian, the tracker's errors are not quite) is not. The gate opens once the track has
   `gate_after_frames` fused measurements (before, its rates rest on too few frames);
 - `predicted`: no measurement, or one refused by the gate, within `max_coast_frames` frames
-  of the last fused one: the prediction, with its covariance growing;
+  of the last fused one: the prediction, with its covariance growing (its acceleration fades
+  by `coast_acceleration_decay` a frame, toward constant velocity);
 - `lost`: longer than that; the state is dropped and the next measurement starts it again.
 
 `rts_smooth` runs the Rauch-Tung-Striebel smoother backward over a forward pass's history
@@ -58,6 +59,7 @@ class FilterConfig:
     gate_after_frames: int = 5
     gate_enabled: bool = True
     max_coast_frames: int = 5
+    coast_acceleration_decay: float = 0.5
     default_dt_s: float = 1.0 / 30.0
     max_dt_s: float = 1.0
 
@@ -72,6 +74,9 @@ class FilterConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f'{name} = {v!r}: a finite number > 0')
+        if not (0.0 <= self.coast_acceleration_decay <= 1.0):
+            raise ValueError(f'coast_acceleration_decay = {self.coast_acceleration_decay!r}: '
+                             '0..1')
         if not (0 <= self.gate_after_frames <= 10000):
             raise ValueError(f'gate_after_frames = {self.gate_after_frames!r}: 0..10000')
         if not (0 <= self.max_coast_frames <= 10000):
@@ -287,6 +292,10 @@ class MotionFilter:
             est = self._estimate(TRACKED, t_ns, nis, True)
         else:
             self._coast += 1
+            # Coasting on an acceleration estimated from the last frames extrapolates its error
+            # with the square of time: let it fade toward constant velocity.
+            self._x = self._x.copy()
+            self._x[:, 2] *= c.coast_acceleration_decay
             if self._coast > c.max_coast_frames:
                 self.reset()
                 est = FilterEstimate(status=LOST, t_ns=t_ns, nis=nis)
