@@ -486,6 +486,35 @@ class SummaryData:
     metadata_indexes: List[MetadataIndex] = field(default_factory=list)
 
 
+_INDEX_HEAD = struct.Struct('<QQQQI')      # start, end, chunk offset, chunk length, map bytes
+_INDEX_ENTRY = struct.Struct('<HQ')        # channel id, message index offset
+
+
+def _chunk_info_from_index_body(body: bytes) -> ChunkInfo:
+    """
+    Decode a ChunkIndex record body straight into a ChunkInfo.
+
+    The summary of a long recording holds one per chunk; struct is several times faster here
+    than the mcap library's field-by-field reader, and opening a bag is mostly this.
+    """
+    try:
+        start, end, offset, length, map_len = _INDEX_HEAD.unpack_from(body, 0)
+        pos = _INDEX_HEAD.size
+        if map_len % _INDEX_ENTRY.size or pos + map_len > len(body):
+            raise struct.error('message index offsets overrun the record')
+        offsets = dict(_INDEX_ENTRY.iter_unpack(body[pos:pos + map_len]))
+        pos += map_len
+        index_len, comp_len = struct.unpack_from('<QI', body, pos)
+        pos += 12
+        compression = body[pos:pos + comp_len].decode()
+        compressed, uncompressed = struct.unpack_from('<QQ', body, pos + comp_len)
+    except (struct.error, UnicodeDecodeError) as err:
+        raise BagFormatError(f'corrupt MCAP record 0x{OP_CHUNK_INDEX:02x}: {err}') from None
+    data_offset = offset + 9 + _CHUNK_FIXED.size + 4 + comp_len + 8
+    return ChunkInfo(offset, length, start, end, compression, compressed, uncompressed, 0,
+                     data_offset, offsets, index_len)
+
+
 def read_footer(stream: BinaryIO) -> Optional[Footer]:
     """Return the footer of a finished file, or None when the file does not end in one."""
     stream.seek(0, os.SEEK_END)
@@ -535,7 +564,7 @@ def read_summary(stream: BinaryIO, footer: Footer) -> Optional[SummaryData]:
         elif opcode == OP_STATISTICS:
             summary.statistics = parse_record(opcode, body)
         elif opcode == OP_CHUNK_INDEX:
-            summary.chunks.append(ChunkInfo.from_index(parse_record(opcode, body)))
+            summary.chunks.append(_chunk_info_from_index_body(body))
         elif opcode == OP_METADATA_INDEX:
             summary.metadata_indexes.append(parse_record(opcode, body))
         pos += 9 + length

@@ -184,3 +184,19 @@ def test_a_flipped_byte_in_every_record(tmp_path: Path):
             outcomes['recovered'] += 1
     print(dict(outcomes))
     assert outcomes['whole'] and outcomes['partial, named'] and outcomes['recovered']
+
+
+def test_chunk_index_decoding_matches_the_mcap_library():
+    # The summary's chunk indexes are decoded with struct (opening a bag is mostly this).
+    checked = 0
+    for options in WRITER_VARIANTS[::37]:
+        data = mv.write_with_library(options)
+        for offset, opcode, end in _records(data):
+            if opcode == mcap_io.OP_CHUNK_INDEX:
+                body = data[offset + 9:end]
+                library = mcap_io.ChunkInfo.from_index(mcap_io.parse_record(opcode, body))
+                assert mcap_io._chunk_info_from_index_body(body) == library
+                checked += 1
+    assert checked > 20
+    with pytest.raises(BagError, match='corrupt MCAP record 0x08'):
+        mcap_io._chunk_info_from_index_body(body[:-3])
