@@ -53,6 +53,7 @@
     <geom name="tissue_fold_3" type="ellipsoid" size="0.03 0.02 0.004"
           pos="0.0 -0.06 -0.03" euler="0 0 1.2" material="tissue_fold"/>
     <light name="side_light" active="false" pos="0.1 -0.1 0.1" dir="-1 1 -1" directional="false" castshadow="false" diffuse="0.5 0.5 0.5" specular="0.1 0.1 0.1" cutoff="45"/>
+    <geom name="tissue_backdrop" type="box" size="3.0 3.0 0.01" pos="0 0 -0.07" material="tissue"/>
     <body name="robots">
       <body name="PSM1_base" pos="0.0 0.06010407640085655 0.04974873734152915" quat="-0.0 0.0 0.655201741360129 0.7554539549957063">
         <site name="PSM1_rcm" size="0.002" rgba="1 1 0 0" group="3"/>
