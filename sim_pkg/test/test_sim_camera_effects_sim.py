@@ -1,12 +1,14 @@
 """Camera effects in the simulator, the scenario keys and sim_node's camera_info and drops."""
 from dataclasses import replace
+import math
 
+from common_pkg.yaml_io import load_yaml
 import cv2
 import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from sim_pkg.camera_effects import CameraEffects
+from sim_pkg.camera_effects import CameraEffects, decode_rgb8
 from sim_pkg.errors import ParameterError, ScenarioError
 from sim_pkg.model_files import scenario_path
 from sim_pkg.scenario import load_scenario, scenario_from_dict
@@ -61,6 +63,15 @@ def test_effects_on_change_the_image_and_the_bypass_gives_the_render():
     assert a.joint_positions == b.joint_positions
 
 
+def test_the_linear_light_path_alone_gives_the_render_byte_for_byte():
+    # an exposure shorter than one sub-frame: decoded, averaged over 1, encoded again
+    sc = _small('suture', exposure_time_s=0.0005)
+    with Simulator(sc) as sim, Simulator(sc, camera_effects=False) as plain:
+        assert sim._camera is not None and not sim._blur_steps
+        for _ in range(3):
+            assert sim.step().rgb.tobytes() == plain.step().rgb.tobytes()
+
+
 def test_same_seed_same_bytes_with_noise_and_blur():
     sc = _small('robust_noise', exposure_time_s=0.01)
     runs = []
@@ -69,6 +80,48 @@ def test_same_seed_same_bytes_with_noise_and_blur():
             runs.append([sim.step().rgb.tobytes() for _ in range(3)])
     assert runs[0] == runs[1]
     assert runs[0][1] != runs[0][2]  # new noise every frame
+
+
+def _streak_scenario(with_object: bool, exposure_time_s: float):
+    raw = load_yaml(scenario_path('suture'))
+    raw['camera'].update(width=320, height=240, exposure_time_s=exposure_time_s)
+    if with_object:  # a small blue disc sweeping across the top of the view, in 1 s
+        raw['scene'] = {'objects': [{
+            'kind': 'patch', 'rgb': [0.1, 0.2, 1.0], 'size_m': [0.003, 0.003, 0.0004],
+            'frame': 'scene', 'path': [{'t_s': 0.0, 'xyz_m': [-0.04, -0.02, 0.11]},
+                                       {'t_s': 1.0, 'xyz_m': [0.04, -0.02, 0.11]}]}]}
+    return scenario_from_dict(raw, 'streak.yaml')
+
+
+def _moments_x(weight: np.ndarray) -> tuple[float, float]:
+    xx = np.arange(weight.shape[1])[None, :]
+    mass = weight.sum()
+    mean = (weight * xx).sum() / mass
+    return mean, (weight * (xx - mean) ** 2).sum() / mass
+
+
+@pytest.mark.slow
+def test_a_moving_object_streaks_by_its_motion_during_the_exposure():
+    # a full-period exposure: the streak's length is the motion from one frame to the next
+    runs = {}
+    for key, args in (('blur', (True, 1.0 / 30.0)), ('sharp', (True, 0.0)),
+                      ('tissue', (False, 0.0))):
+        with Simulator(_streak_scenario(*args)) as sim:
+            runs[key] = [decode_rgb8(sim.step().rgb) for _ in range(13)]
+    for i in range(5, 13):  # frames 6-13: the disc in full view, away from the instrument
+        tissue = runs['tissue'][i]
+        # the disc's weight per pixel: what it changes in linear light (blur is linear)
+        now, before, blurred = (np.abs(runs[k][j] - tissue).sum(axis=2) for k, j in
+                                (('sharp', i), ('sharp', i - 1), ('blur', i)))
+        x_now, var_sharp = _moments_x(now)
+        x_before, _ = _moments_x(before)
+        x_blur, var_blur = _moments_x(blurred)
+        motion_px = x_now - x_before
+        # a box of length L widens the variance by L^2 / 12
+        streak_px = math.sqrt(12.0 * (var_blur - var_sharp))
+        assert motion_px > 3.0
+        assert abs(streak_px - motion_px) < 0.6, (i, streak_px, motion_px)  # measured <= 0.26
+        assert abs(x_blur - (x_now + x_before) / 2.0) < 0.4  # centred on the exposure
 
 
 @pytest.mark.slow
