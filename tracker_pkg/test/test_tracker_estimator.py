@@ -157,6 +157,6 @@ def test_a_band_half_hidden_in_front_is_refused_not_followed():
     u, v = _centre(12)
     cv2.circle(rgb, (int(u + 12), int(v - 7)), 16, (205, 120, 135), -1)
     o = e.step(12 * DT_NS, rgb)
-    assert o.raw.found and o.raw.band_area_px < 0.7 * e._area_px
+    assert o.raw.found and o.raw.band_area_px < 0.6 * e._area_px
     assert o.status == PREDICTED and o.refused_reason.startswith('occluded')
     assert np.hypot(*(np.array(o.pose_uv_angle[:2]) - _centre(12))) < 1.0

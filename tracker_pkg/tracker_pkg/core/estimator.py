@@ -45,6 +45,10 @@ from tracker_pkg.core.tracker import Expectation, Tracker, TrackResult
 # measure them (rad^2; large means unknown to a consumer of PoseWithCovariance).
 UNMEASURED_ROTATION_VAR = 1.0e6
 PARTIAL_POLICIES = ('model', 'refuse')
+# How fast the band's size model follows the accepted bands (per frame). With 0.3 a band
+# shrinking 5 % a frame (moving away or turning end-on) stays at 0.88 of its model, above
+# occluded_area_fraction; with 0.1 it fell to 0.53 and a default-run turn was refused.
+AREA_RATE = 0.3
 # A partial band shorter than this fraction of its length is refused (axis and end unreliable).
 PARTIAL_MIN_VISIBLE = 0.5
 
@@ -68,7 +72,7 @@ class EstimatorConfig:
     gate_radius_sigmas: float = 4.0
     min_gate_radius_px: float = 30.0
     area_factor: float = 3.0
-    occluded_area_fraction: float = 0.7
+    occluded_area_fraction: float = 0.6
     reacquire_area_factor: float = 2.0
     reacquire_speed_px_s: float = 600.0
     confirm_frames: int = 1
@@ -222,7 +226,8 @@ class Estimator:
         if accepted and not raw.partial:
             # The size and depth models learn from full bands only.
             self._area_px = (raw.band_area_px if self._area_px <= 0.0
-                             else 0.9 * self._area_px + 0.1 * raw.band_area_px)
+                             else (1.0 - AREA_RATE) * self._area_px
+                             + AREA_RATE * raw.band_area_px)
             if raw.xyz_m is not None:
                 self._depth_m = raw.xyz_m[2]
         if accepted:
