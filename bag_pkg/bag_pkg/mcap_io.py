@@ -391,7 +391,10 @@ def _scan(data, what: str, resync: bool) -> ScanResult:
             result.damaged_opcode = opcode
             why = None
             if length > MAX_RECORD_BYTES or end > size or opcode == 0:
-                why = (f'record cut at byte {pos} (file truncated)' if end > size
+                # Opcode 0 is never written and a length over the limit is no record: bytes
+                # that are not MCAP; a record of a real opcode running past the end is cut.
+                why = (f'record cut at byte {pos} (file truncated)'
+                       if end > size and opcode and length <= MAX_RECORD_BYTES
                        else f'invalid record at byte {pos}')
             elif result.header is None and opcode != OP_HEADER:
                 raise BagFormatError(f'{what} does not start with an MCAP header')

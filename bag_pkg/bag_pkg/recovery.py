@@ -297,7 +297,11 @@ def recover_bag(path) -> RecoveryReport:
         if scan.damage is not None and not scan.data_end_found and not scan.footer_found:
             last_gap_end = scan.gaps[-1][1] if scan.gaps else 0
             if scan.valid_end >= last_gap_end and scan.valid_end < size:
-                if 'cut' not in scan.damage and 'malformed chunk' not in scan.damage:
+                stream.seek(scan.valid_end)
+                zero_tail = not stream.read(size - scan.valid_end).strip(b'\0')
+                if zero_tail:   # space the file system had allocated but nothing wrote
+                    scan.damage = f'zero bytes from byte {scan.valid_end} to the end'
+                elif 'cut' not in scan.damage and 'malformed chunk' not in scan.damage:
                     raise BagFormatError(
                         f'{file_path}: {scan.damage}, and nothing valid follows it: not '
                         'repaired, the file is left as it was')

@@ -301,3 +301,22 @@ def test_a_channel_never_defined_is_named(tmp_path: Path):
 def test_errors_are_project_errors(tmp_path: Path):
     with pytest.raises(BagError):
         BagReader(tmp_path / 'missing')
+
+
+@pytest.mark.parametrize('tail, refused', [(bytes(40), False), (b'\x00\x42' * 20, True)],
+                         ids=['zeros', 'garbage'])
+def test_recover_drops_a_zero_tail_and_refuses_one_it_does_not_understand(
+        tmp_path: Path, tail: bytes, refused: bool):
+    bag = _write(tmp_path / 'z', _poses(20))
+    (bag / 'metadata.yaml').unlink()
+    data = _unfinished(bag) + tail
+    (bag / 'z_0.mcap').write_bytes(data)
+    if refused:
+        with pytest.raises(BagFormatError, match='the file is left as it was'):
+            recover_bag(bag)
+        assert (bag / 'z_0.mcap').read_bytes() == data
+        assert not (bag / 'metadata.yaml').exists()
+    else:
+        report = recover_bag(bag)
+        assert report.messages_kept == 20 and 'zero bytes' in report.damage
+        assert len(_read_all(bag)) == 20
