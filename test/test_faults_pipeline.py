@@ -142,9 +142,9 @@ def test_sigterm_mid_run_finishes_the_bag_and_writes_run_json(tmp_path):
     out = tmp_path / 'run'
     proc = _run_pipeline(['--out', str(out), '--quiet', '--duration', '20'])
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (out / 'bag').exists():
+    while time.monotonic() < deadline and not (out / 'logs' / 'sim_node.log').exists():
         time.sleep(0.2)
-    time.sleep(3.0)
+    time.sleep(3.0)   # the simulator runs (or still imports: then it exits 130)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM, err
@@ -152,7 +152,10 @@ def test_sigterm_mid_run_finishes_the_bag_and_writes_run_json(tmp_path):
     assert 'Traceback' not in err
     run = json.loads((out / 'run.json').read_text())
     assert run['outcome']['signal'] == 'SIGTERM'
-    assert set(run['outcome']['exit_codes'].values()) == {0}, run
+    # Every node stopped by our SIGINT: 0, or 130 for one still importing its modules.
+    assert run['outcome']['exit_codes']['recorder_node'] == 0, run
+    assert set(run['outcome']['exit_codes'].values()) <= {0, 130}, run
+    assert not run['outcome']['killed'] and not run['outcome']['not_started'], run
     assert (out / 'bag' / 'metadata.yaml').is_file()
     assert not _alive(str(out))
 
@@ -292,6 +295,41 @@ def test_a_failing_idle_flush_stops_the_recording_and_keeps_what_was_written(tmp
     assert BagReader(str(tmp_path / 'bag')).topics
 
 
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """Mount a 3 MiB tmpfs (root only) and unmount it afterwards."""
+    mount = tmp_path / 'small'
+    mount.mkdir()
+    done = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=3m', 'tmpfs', str(mount)],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.fail(f'cannot mount a tmpfs (the test needs root): {done.stderr.strip()}')
+    try:
+        yield mount
+    finally:
+        subprocess.run(['umount', '-l', str(mount)], check=False)
+
+
+@pytest.mark.slow
+def test_a_full_disk_under_run_pipeline_names_the_recorder_as_the_cause(small_tmpfs):
+    out = small_tmpfs / 'run'
+    proc = _run_pipeline(['--out', str(out), '--quiet', '--duration', '20',
+                          '--real-time-factor', '0'])
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    headline = next(line for line in err.splitlines() if 'exited with code' in line)
+    assert headline.startswith('run_pipeline: recorder_node exited with code 1 before the run '
+                               'ended: recorder_node: error: writing '), err
+    assert 'disk full' in headline, err
+    assert 'run finished' not in err and 'Traceback' not in err, err
+    assert not _alive(str(out))
+    # What was written before the failure is a finished bag (or recover_bag's to finish).
+    bag = out / 'bag'
+    assert (bag / 'metadata.yaml').is_file() or 'recover_bag' in err
+    if (bag / 'metadata.yaml').is_file():
+        assert BagReader(str(bag)).topics
+
+
 # -- 4: large images -----------------------------------------------------------------------------
 
 def test_large_images_get_a_segment_sized_for_them_or_are_refused(tmp_path):
@@ -302,6 +340,23 @@ def test_large_images_get_a_segment_sized_for_them_or_are_refused(tmp_path):
     assert segment_bytes_for(4096, 3072) >= 4 * 4096 * 3072 * 3
     with pytest.raises(PipelineError, match='/dev/shm has 100 MiB free'):
         run_profile(SHIPPED_PROFILE, tmp_path, 4096, 3072, shm_free=100 * 2**20)
+
+
+def test_sim_node_refuses_images_its_profile_cannot_carry(tmp_path):
+    scenario = tmp_path / 'big.yaml'
+    text = (ROOT / 'sim_pkg' / 'scenarios' / 'suture.yaml').read_text()
+    scenario.write_text(text.replace('width: 640', 'width: 4096').replace('height: 480',
+                                                                          'height: 3072'))
+    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(SHIPPED_PROFILE))
+    proc = subprocess.run([str(VENV_BIN / 'sim_node'), '--ros-args', '-p',
+                           f'scenario:={scenario}'], capture_output=True, text=True, env=env,
+                          timeout=60)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        'sim_node: error: a 4096x3072 rgb8 image (36.0 MiB) does not fit the 8.0 MiB '
+        f'shared-memory segment of {SHIPPED_PROFILE}: it would be lost in transport; run it '
+        'through run_pipeline (which sizes the segment) or give a profile with a larger '
+        'segment_size']
 
 
 # -- 7: outputs over inputs --------------------------------------------------------------------

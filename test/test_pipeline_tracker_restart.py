@@ -41,7 +41,9 @@ def test_tracker_killed_mid_run_is_restarted_and_the_gap_is_scored_as_lost(
     proc = subprocess.Popen(
         [sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--duration', '8', '--out',
          str(out), '--domain-id', str(domain_id), '--respawn', 'tracker_node', '--quiet',
-         '--timeout', '240'],
+         # The restart costs frames on purpose (90 % matched here): judged below, not by the
+         # default --min-frames of 0.95.
+         '--timeout', '240', '--min-frames', '0.5'],
         cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True)
     deadline = time.monotonic() + 120

@@ -10,6 +10,9 @@ Pacing runs on the steady clock, so the node never waits on its own /clock.
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
+import re
 import sys
 import time
 
@@ -62,6 +65,7 @@ class SimNode(Node):
         warn_unknown_parameters(self)
         refuse_parameter_changes(self, [p.name for p in PARAMETERS])
         self.scenario = load_config_scenario(self.config)
+        check_image_transport(self.scenario.camera.width, self.scenario.camera.height)
         self.sim = Simulator(self.scenario, marker_mask=self.config.publish_marker_mask)
         self.n_frames = self.sim.frames_for_duration(self.scenario.duration_s)
         self.finished = Future()
@@ -281,6 +285,36 @@ class SimNode(Node):
         """Release the renderer, then the node."""
         self.sim.close()
         super().destroy_node()
+
+
+_SEGMENT_RE = re.compile(r'<segment_size>\s*(\d+)\s*</segment_size>')
+
+
+def check_image_transport(width_px: int, height_px: int) -> None:
+    """
+    Refuse images that the Fast DDS profile in force cannot carry by shared memory.
+
+    A sample larger than the profile's shared-memory segment falls back to fragmented UDP,
+    where camera images are mostly lost without a counter moving. Only a profile that sets a
+    segment (as the project's does) is checked; run_pipeline writes one sized for the
+    scenario.
+
+    :raises SimError: naming the image size, the segment and the profile file.
+    """
+    profile = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    try:
+        found = _SEGMENT_RE.search(Path(profile).read_text()) if profile else None
+    except OSError:
+        return
+    if found is None:
+        return
+    segment_bytes, image_bytes = int(found.group(1)), 3 * width_px * height_px
+    if image_bytes > segment_bytes:
+        raise SimError(f'a {width_px}x{height_px} rgb8 image ({image_bytes / 2**20:.1f} MiB) '
+                       f'does not fit the {segment_bytes / 2**20:.1f} MiB shared-memory segment '
+                       f'of {profile}: it would be lost in transport; run it through '
+                       'run_pipeline (which sizes the segment) or give a profile with a larger '
+                       'segment_size')
 
 
 def _spin(node: SimNode, executor: SingleThreadedExecutor) -> int:

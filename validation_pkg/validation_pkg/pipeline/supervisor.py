@@ -179,6 +179,8 @@ class RunOutcome:
     failure: str = ''
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     killed: list[str] = field(default_factory=list)
+    # Nodes the run never started (interrupted or failed before their turn): no exit code.
+    not_started: list[str] = field(default_factory=list)
     restarts: dict[str, int] = field(default_factory=dict)
     wall_time_s: float = 0.0
 
@@ -338,6 +340,7 @@ class Supervisor:
             outcome.killed = self.stop_all()
             outcome.escalated = self.escalated
         outcome.exit_codes = {n.name: n.returncode() for n in self.nodes}
+        outcome.not_started = [n.name for n in self.nodes if n.process is None]
         outcome.restarts = dict(self._restarts)
         outcome.wall_time_s = time.monotonic() - start
         return outcome
