@@ -61,6 +61,7 @@ class RecoveryReport:
     rewritten: bool = False
     damaged_copy: Optional[Path] = None
     metadata_written: bool = False
+    metadata_kept: bool = False     # one file of a split bag: its metadata.yaml left as it is
     topics: Dict[str, int] = field(default_factory=dict)
 
     def lines(self) -> List[str]:
@@ -86,6 +87,8 @@ class RecoveryReport:
         out += [f'  {name}: {count}' for name, count in self.topics.items()]
         if self.metadata_written:
             out.append(f'wrote {self.bag_dir / METADATA_FILE}')
+        if self.metadata_kept:
+            out.append(f'{self.bag_dir / METADATA_FILE} lists several files: left as it is')
         return out
 
 
@@ -317,9 +320,25 @@ def recover_bag(path) -> RecoveryReport:
             info = _finish_in_place(stream, plan, report, file_path, size)
         else:
             info = _rewrite(stream, plan, report, file_path)
+    if _part_of_split_bag(bag_dir, file_path):
+        # metadata.yaml describes every file of the bag: one file's mapping must not replace it.
+        report.metadata_kept = True
+        return report
     write_metadata_file(bag_dir, info)
     report.metadata_written = True
     return report
+
+
+def _part_of_split_bag(bag_dir: Path, file_path: Path) -> bool:
+    """Return True when bag_dir's metadata.yaml lists several files, file_path among them."""
+    meta = bag_dir / METADATA_FILE
+    if not meta.is_file():
+        return False
+    try:
+        names = [str(n) for n in read_metadata_file(meta)['relative_file_paths']]
+    except BagFormatError:
+        return False
+    return len(names) > 1 and file_path.name in names
 
 
 def _finish_in_place(stream, plan: _Plan, report: RecoveryReport, file_path: Path,

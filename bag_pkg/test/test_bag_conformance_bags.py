@@ -75,6 +75,16 @@ def test_split_bag_reads_as_one_recording_in_order(tmp_path: Path):
     assert _read_all(bag) == sorted(whole, key=lambda m: m[2])
     with pytest.raises(BagFormatError, match='split into 3 files'):
         recover_bag(bag)
+    # One file of the split bag, unfinished: repaired, and metadata.yaml (all three) kept.
+    meta = (bag / 'metadata.yaml').read_bytes()
+    with open(bag / names[1], 'rb') as stream:
+        footer = mcap_io.read_footer(stream)
+    data = (bag / names[1]).read_bytes()
+    (bag / names[1]).write_bytes(data[:footer.summary_start - 13])
+    report = recover_bag(bag / names[1])
+    assert report.messages_kept == 20 and report.metadata_kept and not report.metadata_written
+    assert (bag / 'metadata.yaml').read_bytes() == meta
+    assert _read_all(bag) == sorted(whole, key=lambda m: m[2])
 
 
 def _humble_mcap(path: Path, messages) -> None:
