@@ -23,10 +23,12 @@ def _frames(scenario, n=3, **kwargs):
         return [sim.step() for _ in range(n)]
 
 
-def test_default_scenario_renders_as_the_model_without_the_new_elements(tmp_path):
+@pytest.mark.parametrize('name', ['suture', 'circle', 'figure8', 'random_smooth'])
+def test_scenarios_without_the_keys_render_as_the_model_without_the_new_elements(tmp_path,
+                                                                                name):
     legacy = tmp_path / 'legacy.xml'
     legacy.write_text(generate_mjcf(scene_objects=False))
-    sc = replace(load_scenario('suture'), duration_s=0.2)
+    sc = replace(load_scenario(name), duration_s=0.2)
     new = _frames(sc, 4)
     old = _frames(sc, 4, model_path=legacy)
     assert all(np.array_equal(a.rgb, b.rgb) for a, b in zip(new, old))
@@ -56,6 +58,19 @@ def test_default_scenario_renders_as_the_model_without_the_new_elements(tmp_path
                              'visible': [[1.0, 0.5]]}]}}, ['visible']),
     ({'scene': {'objects': [{'kind': 'patch', 'xyz_m': [0, 0, 0.1]}] * 5}}, ['holds 4']),
     ({'scene': {'fog': {'start_m': 0.2, 'end_m': 0.1}}}, ['fog.end_m']),
+    ({'scene': {'fog': {'density': 0.5}}}, ['scene.fog.density']),
+    ({'scene': {'objects': {'kind': 'rod'}}}, ['scene.objects', 'list']),
+    ({'scene': {'objects': [{'kind': 'rod', 'xyz_m': [0, 0, 0.1], 'loop_s': -1.0}]}},
+     ['loop_s']),
+    ({'scene': {'objects': [{'kind': 'rod', 'xyz_m': [0, 0, 0.1], 'frame': 'tool'}]}},
+     ['frame', 'tool']),
+    ({'scene': {'objects': [{'kind': 'rod', 'xyz_m': [0, 0, 0.1], 'alpha': True}]}},
+     ['alpha']),
+    ({'materials': {'tissue': {'texture_scale_m': 0.5}}}, ['texture_scale_m']),
+    ({'lighting': {'scope_light': {'castshadow': 'yes'}}}, ['castshadow']),
+    ({'lighting': {'side_light': {'pos_m': [0, 0, 0], 'aim_m': [0, 0, 0]}}}, ['aim_m']),
+    ({'ecm': {'motion': {'speed': 0.0}}}, ['ecm.motion.speed']),
+    ({'ecm': {'motion': {'period_s': {'yaw': 0.0}}}}, ['ecm.motion.period_s.yaw']),
     ({'ecm': {'motion': {'amplitude': {'yaw': 'big'}}}}, ['ecm.motion.amplitude.yaw']),
     ({'ecm': {'motion': {'amplitude': {'tilt': 0.1}}}}, ['ecm.motion.amplitude.tilt']),
     ({'ecm': {'motion': {'amplitude': {'roll': 3.0}}}}, ['beyond its range']),
