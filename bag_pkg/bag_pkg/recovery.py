@@ -286,11 +286,12 @@ def recover_bag(path) -> RecoveryReport:
         footer = mcap_io.read_footer(stream)
         if footer is not None and footer.summary_start:
             try:
-                if mcap_io.read_summary(stream, footer) is not None:
-                    stream.close()
-                    return _finish_metadata_only(report)
+                summary = mcap_io.read_summary(stream, footer)
             except BagFormatError:
-                pass   # a damaged summary: rebuild it below
+                summary = None   # a damaged summary: rebuild it below
+            if summary is not None and _chunks_intact(stream, summary):
+                stream.close()
+                return _finish_metadata_only(report)
         scan = mcap_io.scan_file(stream, str(file_path), resync=True)
         if scan.header is None:
             raise BagFormatError(f'{file_path} is cut before its MCAP header ends: '
@@ -327,6 +328,16 @@ def recover_bag(path) -> RecoveryReport:
     write_metadata_file(bag_dir, info)
     report.metadata_written = True
     return report
+
+
+def _chunks_intact(stream, summary: mcap_io.SummaryData) -> bool:
+    """Return True when every chunk the summary lists decompresses and matches its CRC."""
+    for chunk in summary.chunks:
+        try:
+            mcap_io.read_chunk_records(stream, chunk)
+        except BagFormatError:
+            return False   # a finished file with a damaged chunk: repaired like any other
+    return True
 
 
 def _part_of_split_bag(bag_dir: Path, file_path: Path) -> bool:

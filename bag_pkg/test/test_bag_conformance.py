@@ -172,7 +172,8 @@ def test_a_flipped_byte_in_every_record(tmp_path: Path):
                 assert (bag / 'bag_0.mcap').read_bytes() == mcap_before   # left untouched
                 outcomes['recover refused'] += 1
                 continue
-            if report.already_finished:
+            if report.already_finished:   # only when every chunk checked out
+                assert len(got) == len(EXPECTED), where
                 assert (bag / 'bag_0.mcap').read_bytes() == mcap_before
                 continue
             got_after, _, reader = _read(bag)
