@@ -56,7 +56,7 @@ def test_counts_precision_recall_false_and_wrong_detections():
                                   True]
     s = detection_scores(d, frame_period_s=1 / 30)
     assert s['frames'] == {'total': 10, 'visible': 6, 'partial': 1, 'hidden': 3,
-                           'with_estimate': 8, 'correct': 4}
+                           'with_estimate': 8, 'correct': 4, 'without_image': 0}
     # 4 correct of 8 estimates; 4 correct of 6 visible frames.
     assert s['precision_percent'] == pytest.approx(50.0)
     assert s['recall_percent'] == pytest.approx(100.0 * 4 / 6)

@@ -33,7 +33,7 @@ def test_mask_visibility_and_detection_counts(tmp_path: Path):
     det = result.scores['detection']
     assert det['visibility_source'] == 'mask'
     assert det['frames'] == {'total': 60, 'visible': 40, 'partial': 5, 'hidden': 15,
-                             'with_estimate': 46, 'correct': 43}
+                             'with_estimate': 46, 'correct': 43, 'without_image': 0}
     assert det['false_detections_hidden'] == 3
     assert det['missed_visible'] == 2
     assert det['recall_percent'] == pytest.approx(100.0 * 38 / 40)
@@ -68,3 +68,13 @@ def test_angle_offset_beyond_90_degrees_counts_every_frame_as_a_flip(tmp_path: P
     write_synthetic_bag(tmp_path / 'bag', spec)
     det = score_bag(tmp_path / 'bag', None, OPTIONS).scores['detection']
     assert det['flips'] == FRAMES and det['recall_percent'] == 100.0
+
+
+def test_frames_the_camera_dropped_are_not_scored_as_misses(tmp_path: Path):
+    dropped = [5, 6, 20]
+    spec = SyntheticSpec(frames=FRAMES, lost_frames=dropped, dropped_frames=dropped,
+                         mask_visible_fraction=[1.0] * FRAMES)
+    write_synthetic_bag(tmp_path / 'bag', spec)
+    det = score_bag(tmp_path / 'bag', None, OPTIONS).scores['detection']
+    assert det['frames']['total'] == FRAMES - 3 and det['frames']['without_image'] == 3
+    assert det['recall_percent'] == 100.0 and det['missed_visible'] == 0

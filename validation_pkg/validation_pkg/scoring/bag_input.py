@@ -116,6 +116,8 @@ class ScoringInputs:
     bag_bytes: int = 0
     # The band's visibility truth; None when the recording has no mask topic.
     mask: MaskSeries | None = None
+    # Stamps of the camera frames that were published (one camera info each).
+    camera_t_ns: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
     # The tracker's per-frame status (stamps, 'tracked' / 'predicted' / 'lost'); None when
     # the recording has no status topic.
     status: tuple[NDArray[np.int64], NDArray[np.str_]] | None = None
@@ -229,14 +231,17 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                topics.status: 0}
         masks: list[tuple[int, int, int]] = []
         statuses: list[tuple[int, str]] = []
+        camera_t_ns: list[int] = []
         decode_status = _deserializer(STATUS_TYPE)
         try:
             for msg in reader.messages(topics=wanted):
                 progress.step()
                 try:
                     if msg.topic == topics.camera_info:
+                        info = decode_info(msg.data)
+                        # One camera info per published image: the frames that had one.
+                        camera_t_ns.append(header_ns(info))
                         if k_matrix is None:
-                            info = decode_info(msg.data)
                             k = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
                             if _valid_k(k):
                                 k_matrix = k
@@ -317,4 +322,4 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
     return ScoringInputs(k_matrix=k_matrix, image_size=image_size, truth=out['truth'],
                          estimate=out['estimate'], image_count=int(image_count),
                          warnings=warnings, truncated=truncated, bag_bytes=size, mask=mask,
-                         status=status)
+                         status=status, camera_t_ns=np.asarray(camera_t_ns, dtype=np.int64))

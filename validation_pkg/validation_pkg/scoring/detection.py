@@ -1,7 +1,8 @@
 """
 Detection scores: was the band seen, did the tracker say so, and was it right.
 
-Pure numpy, one row per camera frame that has a truth pose (in stamp order). Each frame is
+Pure numpy, one row per camera frame that has a truth pose and an image (in stamp order; a
+frame the camera dropped is only counted, `frames.without_image`). Each frame is
 
 - visible, partial or hidden, from the visibility truth: with the mask topic, the visible
   fraction is (pixels 255) / (pixels 255 + pixels 128) of the band's footprint; visible when
@@ -69,6 +70,8 @@ class FrameDetections:
     # The tracker's own word per frame ('tracked', 'predicted', 'lost'; '' unknown); None
     # when the recording has no status topic.
     status: NDArray[np.str_] | None = None
+    # Truth frames left out because the camera published no image for them (dropped).
+    frames_without_image: int = 0
 
 
 def visibility_from_counts(visible_px: ArrayLike, occluded_px: ArrayLike,
@@ -238,7 +241,8 @@ def detection_scores(d: FrameDetections, frame_period_s: float | None = None,
         'thresholds': asdict(thresholds),
         'frames': {'total': int(d.visibility.size), 'visible': int(visible.sum()),
                    'partial': int(partial.sum()), 'hidden': int(hidden.sum()),
-                   'with_estimate': int(present.sum()), 'correct': int(correct.sum())},
+                   'with_estimate': int(present.sum()), 'correct': int(correct.sum()),
+                   'without_image': int(d.frames_without_image)},
         'precision_percent': _ratio(int(correct.sum()), int(present.sum())),
         'recall_percent': _ratio(int((correct & visible).sum()), int(visible.sum())),
         'false_detections_hidden': int((present & hidden).sum()),

@@ -239,12 +239,19 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
 def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,
                       warnings: list[str]) -> FrameDetections:
     """
-    Return the per-frame detections over every truth frame, in stamp order.
+    Return the per-frame detections over the truth frames that had an image, in stamp order.
 
-    Visibility from the mask where a frame has one (paired by stamp like the estimates),
-    else from whether the truth centre projects inside the image.
+    A frame the camera never published (no camera info with its stamp: a dropped frame) is
+    left out: the tracker had nothing to see. Visibility from the mask where a frame has one
+    (paired by stamp like the estimates), else from whether the truth centre projects inside
+    the image.
     """
     n = len(m.truth)
+    with_image = np.ones(n, dtype=bool)
+    if inputs.camera_t_ns.size:
+        with_image[:] = False
+        cam = inputs.camera_t_ns[last_per_stamp(inputs.camera_t_ns)]
+        with_image[associate(cam, m.truth.t_ns, tol_ns)[1]] = True
     est_uv = np.full((n, 2), np.nan)
     est_angle = np.full(n, np.nan)
     est_uv[m.truth_index] = m.est_uv[m.estimate_index]
@@ -259,8 +266,11 @@ def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,
                                                inputs.mask.occluded_px[keep][mi])
         visibility[ti], fraction[ti] = classes, frac
         source = SOURCE_MASK
-        if ti.size < n:
-            warnings.append(f'{n - ti.size} truth frames without a visibility mask: their '
+        has_mask = np.zeros(n, dtype=bool)
+        has_mask[ti] = True
+        unmasked = int((with_image & ~has_mask).sum())
+        if unmasked:
+            warnings.append(f'{unmasked} camera frames without a visibility mask: their '
                             'visibility is from the projected truth centre')
     elif inputs.mask is not None:
         warnings.append('the visibility mask topic holds no readable message: visibility is '
@@ -273,8 +283,12 @@ def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,
         si, ti = associate(stamps[keep], m.truth.t_ns, tol_ns)
         status[ti] = names[keep][si]
         status = status.astype(np.str_)
-    return frame_detections(m.truth.t_ns, visibility, m.truth_uv, est_uv, m.truth_angle,
-                            est_angle, source, visible_fraction=fraction, status=status)
+    w = with_image
+    d = frame_detections(m.truth.t_ns[w], visibility[w], m.truth_uv[w], est_uv[w],
+                         m.truth_angle[w], est_angle[w], source, visible_fraction=fraction[w],
+                         status=None if status is None else status[w])
+    d.frames_without_image = int((~w).sum())
+    return d
 
 
 def _span(t_ns: NDArray[np.int64]) -> str:

@@ -60,6 +60,8 @@ class SyntheticSpec:
     # pixels): the visible fraction of each frame, NaN for an empty footprint (the band out
     # of view); None writes no mask topic.
     mask_visible_fraction: Sequence[float] | None = None
+    # Frames the camera drops: no image, camera info or mask (the truth is still written).
+    dropped_frames: Sequence[int] = ()
 
 
 @dataclass
@@ -168,7 +170,15 @@ def write_synthetic_bag(path: str | Path, spec: SyntheticSpec = SyntheticSpec()
             writer.add_topic(contract.TRACKER_POSE_TOPIC, 'geometry_msgs/msg/PoseStamped')
         if spec.mask_visible_fraction is not None:
             writer.add_topic(contract.TRUTH_MARKER_MASK_TOPIC, 'sensor_msgs/msg/Image')
+        dropped = set(spec.dropped_frames)
         for i, t in enumerate(truth.t_ns.tolist()):
+            if i in dropped:
+                if spec.write_truth:
+                    writer.write(contract.TRUTH_MARKER_POSE_TOPIC,
+                                 pose_msg(t, truth.truth_xyz_m[i],
+                                          matrix_to_quat_wxyz(truth.truth_rot[i])),
+                                 t + 2_000_000, t)
+                continue
             if spec.mask_visible_fraction is not None:
                 writer.write(contract.TRUTH_MARKER_MASK_TOPIC,
                              _mask_msg(t, spec.mask_visible_fraction[i]), t + 1_000_000, t)
