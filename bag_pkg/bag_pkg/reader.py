@@ -72,10 +72,13 @@ def _find_storage(path: Path) -> tuple:
         raise BagFormatError(f'{path} is not a rosbag2 bag: no {METADATA_FILE} and no .mcap')
     info = read_metadata_file(meta_path)
     files = storage_files(path, info)
-    if info.get('compression_mode') == 'file':
+    mode = str(info.get('compression_mode') or '').lower()
+    if mode in ('file', 'message'):
+        # Never read as if plain: 'message' would hand out compressed bytes as CDR.
         raise BagFormatError(
-            f'{path}: its files are compressed whole ({info.get("compression_format")!r}, '
-            'compression_mode file); decompress them first (ros2 bag decompress)')
+            f'{path}: its {"files" if mode == "file" else "messages"} are compressed '
+            f'({info.get("compression_format")!r}, compression_mode {mode}); decompress it '
+            'first (ros2 bag decompress)')
     return files, info, info['storage_identifier']
 
 

@@ -163,6 +163,10 @@ def test_compressed_files_are_named(tmp_path: Path):
     (bag / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}))
     with pytest.raises(BagFormatError, match='compression_mode file'):
         BagReader(bag)
+    info.update(compression_mode='MESSAGE', relative_file_paths=['c_0.mcap'])
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}))
+    with pytest.raises(BagFormatError, match='messages are compressed'):
+        BagReader(bag)
 
 
 @pytest.mark.parametrize('name', ['/etc/passwd', '../other/other_0.mcap', 'sub/../../x.mcap'])
