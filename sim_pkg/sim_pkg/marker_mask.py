@@ -119,6 +119,9 @@ class MarkerMaskRenderer:
             np.copyto(flags, saved)
         if colour is None:
             return np.zeros(rgb.shape[:2], dtype=bool)
+        if r.scene.ngeom < 255:
+            # every id fits the red byte (green and blue are 0 for all): one compare, 4x faster
+            return rgb[..., 0] == colour[0]
         return (rgb[..., 0] == colour[0]) & (rgb[..., 1] == colour[1]) \
             & (rgb[..., 2] == colour[2])
 
