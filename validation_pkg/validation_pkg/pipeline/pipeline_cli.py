@@ -28,6 +28,7 @@ from validation_pkg.pipeline.dds_profile import run_profile
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
                                            pipeline_nodes, TrackerSettings)
 from validation_pkg.pipeline.monitor import PipelineMonitor, probe_domain, Progress
+from validation_pkg.pipeline.network_run import add_network_arguments, NetworkSetup
 from validation_pkg.pipeline.run_checks import (bag_state, check_arguments, check_out_dir,
                                                 DEFAULT_DOMAIN_RANGE, DEFAULT_MIN_FRAMES,
                                                 environment_domain, exit_code_for_signal,
@@ -75,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--quiet', action='store_true', help='no progress line')
     add_run_control_arguments(parser)
     add_tracker_arguments(parser)
+    add_network_arguments(parser)
     return parser
 
 
@@ -345,6 +347,7 @@ def run(args: argparse.Namespace) -> int:
                                                                     args.scenario)
     bag_dir = out_dir / 'bag'
     check_out_dir(out_dir, args.force)
+    net = NetworkSetup(args, resolve_share_file)
     width_px, height_px = scenario_image_size(args.scenario)
     # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
@@ -357,14 +360,22 @@ def run(args: argparse.Namespace) -> int:
         raise ValidationError(f'cannot create the output folder {out_dir}: '
                               f'{err.strerror or err}') from None
     shipped = Path(os.environ.get(DDS_PROFILE_ENV) or resolve_share_file(DDS_PROFILE_FILE))
-    profile = run_profile(shipped, out_dir, width_px, height_px)
+    profile = net.profile(lambda: run_profile(shipped, out_dir, width_px, height_px))
     os.environ[DDS_PROFILE_ENV] = str(profile)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain_id, monitor = choose_domain(args.domain_id, os.environ.get('ROS_DOMAIN_ID'))
-    env = child_env(domain_id)
-    env[DDS_PROFILE_ENV] = str(profile)
-    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-    sup = Supervisor(specs, out_dir / 'logs', env, respawn=args.respawn)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = net.discovery_range
+    # With --hosts: the hosts are built and the monitor joins the recorder's; removed below.
+    net.enter()
+    try:
+        domain_id, monitor = choose_domain(args.domain_id, os.environ.get('ROS_DOMAIN_ID'))
+        env = child_env(domain_id)
+        env[DDS_PROFILE_ENV] = str(profile)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = net.discovery_range
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+        sup = Supervisor(specs, out_dir / 'logs', env, respawn=args.respawn)
+        net.place(sup.nodes)
+    except BaseException:
+        net.close()
+        raise
     print(f'run_pipeline: scenario {args.scenario}, output {out_dir}, domain {domain_id}',
           file=sys.stderr)
     start = time.monotonic()
@@ -388,6 +399,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         restore()
         monitor.close()
+        net.finish(out_dir)
 
 
 def finish_run(args: argparse.Namespace, sup: Supervisor, outcome: RunOutcome,
