@@ -159,6 +159,31 @@ def camera_info_k_from_cdr(buf: bytes | bytearray | memoryview) -> tuple[float, 
     return (_F64x9_LE if c.little else _F64x9_BE).unpack_from(c.mv, c.pos)
 
 
+def camera_info_d_from_cdr(buf: bytes | bytearray | memoryview) -> tuple[str, tuple[float, ...]]:
+    """
+    Return the distortion model and D of a CDR-serialized sensor_msgs/CameraInfo.
+
+    :raises ImageFormatError: truncated or not CDR.
+    """
+    c = _Cursor(buf, 'camera info')
+    c.need(8)
+    c.pos += 8          # stamp
+    c.skip_string()     # frame_id
+    c.u32()             # height
+    c.u32()             # width
+    c.need(4)
+    start = c.pos
+    n_model = c.u32()
+    c.need(n_model)
+    model = bytes(c.mv[c.pos:c.pos + n_model]).rstrip(b'\x00').decode('utf-8', 'replace')
+    c.pos = start + 4 + n_model
+    n_d = c.u32()
+    c.align(8)
+    c.need(8 * n_d)
+    fmt = ('<' if c.little else '>') + f'{n_d}d'
+    return model, struct.unpack_from(fmt, c.mv, c.pos)
+
+
 def pose_stamped_cdr(stamp_ns: int, frame_id: str, xyz_m: tuple[float, float, float],
                      quat_wxyz: tuple[float, float, float, float]) -> bytes:
     """Return a little-endian CDR-serialized geometry_msgs/PoseStamped."""

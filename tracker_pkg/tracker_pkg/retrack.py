@@ -23,8 +23,8 @@ from bag_pkg.writer import BagWriter
 from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, PSM,
                                  TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC, TRACKER_STATUS_TOPIC)
 import numpy as np
-from tracker_pkg.cdr_messages import (camera_info_k_from_cdr, diagnostic_status_cdr,
-                                      parse_image_cdr, pose_stamped_cdr,
+from tracker_pkg.cdr_messages import (camera_info_d_from_cdr, camera_info_k_from_cdr,
+                                      diagnostic_status_cdr, parse_image_cdr, pose_stamped_cdr,
                                       pose_with_covariance_stamped_cdr)
 from tracker_pkg.core.estimator import Estimate, Estimator, EstimatorConfig
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
@@ -184,6 +184,7 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                     if msg.topic == opts.camera_info_topic:
                         try:
                             tracker.set_camera_matrix(_camera_matrix(msg.data))
+                            tracker.set_distortion(*camera_info_d_from_cdr(msg.data))
                         except (CameraInfoError, ImageFormatError):
                             bad_infos += 1  # keep the last good K
                     continue

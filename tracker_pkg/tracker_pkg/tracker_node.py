@@ -59,6 +59,8 @@ class TrackerNode(Node):
         self._estimator = Estimator(self._tracker, self.config.estimator)
         self._k: np.ndarray | None = None
         self._k_lock = threading.Lock()
+        self._distortion: tuple[str, tuple[float, ...]] = ('', ())
+        self._distortion_in_use: tuple[str, tuple[float, ...]] = ('', ())
         self._k_event = threading.Event()
         self._queue: FrameQueue[tuple[Image, float]] = FrameQueue(self.config.frame_queue_size)
         self.processed = 0
@@ -120,6 +122,7 @@ class TrackerNode(Node):
             return
         with self._k_lock:
             self._k = k
+            self._distortion = (msg.distortion_model, tuple(float(c) for c in msg.d))
         self._k_event.set()
 
     # --- the worker -----------------------------------------------------------------------
@@ -161,6 +164,11 @@ class TrackerNode(Node):
         if k is not None and (self._tracker.camera_matrix is None
                               or not np.array_equal(k, self._tracker.camera_matrix)):
             self._tracker.set_camera_matrix(k)
+        with self._k_lock:
+            distortion = self._distortion
+        if distortion != self._distortion_in_use:
+            self._tracker.set_distortion(*distortion)
+            self._distortion_in_use = distortion
         estimate = self._estimator.step(header_ns(msg), rgb)
         result = estimate.raw
         self.processed += 1

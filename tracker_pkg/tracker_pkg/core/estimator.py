@@ -151,7 +151,7 @@ class Estimator:
         sigma = math.sqrt(max(p[0, 0, 0], p[1, 0, 0]))
         radius = max(c.min_gate_radius_px, c.gate_radius_sigmas * sigma)
         self.tracker.expect(Expectation((float(x[0, 0]), float(x[1, 0])), radius,
-                                        self._area_px, c.area_factor))
+                                        self._area_px, c.area_factor, ideal=True))
 
     def step(self, t_ns: int, rgb: NDArray[np.uint8]) -> Estimate:
         """Track one frame stamped t_ns and return its Estimate."""
@@ -166,7 +166,7 @@ class Estimator:
             t0, u0, v0 = self._last_seen
             reach = c.min_gate_radius_px + c.reacquire_speed_px_s * max(0.0, (t_ns - t0) * 1e-9)
             self.tracker.expect(Expectation((u0, v0), reach, self._area_px,
-                                            c.reacquire_area_factor))
+                                            c.reacquire_area_factor, ideal=True))
         else:
             self.tracker.expect(None)
         raw = self.tracker.track(rgb)
@@ -174,7 +174,9 @@ class Estimator:
         reason = ''
         sigma_scale = 1.0
         if raw.found:
-            z = (raw.centroid_px[0], raw.centroid_px[1], raw.angle_deg)
+            # The filter works in the ideal (undistorted) image: the one K describes.
+            u, v = self._ideal(raw.centroid_px)
+            z = (u, v, raw.angle_deg)
             if self.faithful:
                 est = f.step(t_ns, z)
                 return self._answer(t_ns, raw, est, True, '', z)
@@ -184,7 +186,8 @@ class Estimator:
                 if centre is None:
                     z, reason = None, 'partial: the band touches the image border'
                 else:
-                    z = (centre[0], centre[1], raw.angle_deg)
+                    u, v = self._ideal(centre)
+                    z = (u, v, raw.angle_deg)
                     reason = 'partial: centre from the model'
                     sigma_scale = c.partial_sigma_scale
             elif self._area_px > 0.0 and not (
@@ -237,6 +240,13 @@ class Estimator:
             self.tracker.forget_search_box()
         return self._answer(t_ns, raw, est, accepted, reason, z)
 
+    def _ideal(self, uv: tuple[float, float]) -> tuple[float, float]:
+        """Return an image point in the ideal image (itself without a lens distortion)."""
+        if not self.tracker.distorted:
+            return float(uv[0]), float(uv[1])
+        u, v = self.tracker.undistort_px([uv])[0]
+        return float(u), float(v)
+
     def _partial_centre(self, raw: TrackResult, width: int, height: int
                         ) -> tuple[float, float] | None:
         """
@@ -281,7 +291,8 @@ class Estimator:
         if self._last_seen is not None:
             t0, u0, v0 = self._last_seen
             reach = c.min_gate_radius_px + c.reacquire_speed_px_s * max(0.0, (t_ns - t0) * 1e-9)
-            if math.hypot(raw.centroid_px[0] - u0, raw.centroid_px[1] - v0) > reach:
+            u, v = self._ideal(raw.centroid_px)
+            if math.hypot(u - u0, v - v0) > reach:
                 return 'reacquisition: farther than the band can have moved'
         return ''
 
@@ -309,11 +320,11 @@ class Estimator:
             elif status == TRACKED and accepted and z is not None:
                 # A partial band: the centre rebuilt from the model.
                 pose = z
-                pose_xyz = self.tracker.position_m(z[0], z[1], self._depth_m)
+                pose_xyz = self.tracker.position_m(z[0], z[1], self._depth_m, ideal=True)
             else:
                 u, v = est.position_px
                 pose = (u, v, est.angle_deg)
-                pose_xyz = self.tracker.position_m(u, v, self._depth_m)
+                pose_xyz = self.tracker.position_m(u, v, self._depth_m, ideal=True)
             fxyz, cov = self.filtered_pose(est, self._depth_m)
             e = Estimate(t_ns=t_ns, raw=raw, filtered=est, status=status,
                          confidence=est.confidence, accepted=accepted, refused_reason=reason,
@@ -329,7 +340,7 @@ class Estimator:
         if est.state is None or est.covariance is None:
             return None, None
         u, v = est.position_px
-        xyz = self.tracker.position_m(u, v, depth_m)
+        xyz = self.tracker.position_m(u, v, depth_m, ideal=True)
         k = self.tracker.camera_matrix
         if xyz is None or k is None:
             return xyz, None

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 import time
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -218,17 +219,25 @@ class Expectation:
     radius_px: float
     area_px: float = 0.0          # 0: no size gate
     area_factor: float = 3.0
+    ideal: bool = False           # centre_px is in the ideal (undistorted) image
 
-    def fits(self, contour: NDArray[np.int32], area_px: float, x0: int, y0: int) -> bool:
-        """Return whether a contour (region coordinates, region origin x0, y0) fits."""
+    def fits(self, contour: NDArray[np.int32], area_px: float, x0: int, y0: int,
+             to_ideal: Callable[[ArrayLike], NDArray[np.float64]] | None = None) -> bool:
+        """
+        Return whether a contour (region coordinates, region origin x0, y0) fits.
+
+        :param to_ideal: maps image points to the ideal image (with a lens distortion).
+        """
         if self.area_px > 0.0 and not (self.area_px / self.area_factor <= area_px
                                        <= self.area_px * self.area_factor):
             return False
         m = cv2.moments(contour)
         if m['m00'] <= 0.0:
             return False
-        du = m['m10'] / m['m00'] + x0 - self.centre_px[0]
-        dv = m['m01'] / m['m00'] + y0 - self.centre_px[1]
+        u, v = m['m10'] / m['m00'] + x0, m['m01'] / m['m00'] + y0
+        if self.ideal and to_ideal is not None:
+            u, v = to_ideal([[u, v]])[0]
+        du, dv = u - self.centre_px[0], v - self.centre_px[1]
         return du * du + dv * dv <= self.radius_px * self.radius_px
 
 
@@ -271,6 +280,7 @@ class Tracker:
         self.config = (config or TrackerConfig()).validate()
         self._k: NDArray[np.float64] | None = None
         self._k_inv: NDArray[np.float64] | None = None
+        self._dist: NDArray[np.float64] | None = None
         if camera_matrix is not None:
             self.set_camera_matrix(camera_matrix)
         c = self.config
@@ -288,7 +298,36 @@ class Tracker:
     def set_camera_matrix(self, camera_matrix: ArrayLike) -> None:
         """Set the 3x3 intrinsics used by the pinhole projection."""
         self._k = np.asarray(camera_matrix, dtype=np.float64).reshape(3, 3).copy()
+        # (The distortion, if any, stays: it comes with the same camera info.)
         self._k_inv = np.linalg.inv(self._k)
+
+    def set_distortion(self, model: str, d: ArrayLike) -> None:
+        """
+        Set the lens distortion of the images (camera info's plumb_bob D; zeros: none).
+
+        With a distortion, positions and angles are measured in the image as it is and then
+        mapped to the ideal (undistorted) image before the projection, so that the estimate
+        agrees with K.
+        """
+        coeffs = np.asarray(d, dtype=np.float64).ravel()
+        if model in ('plumb_bob', 'rational_polynomial') and coeffs.size in (4, 5, 8) \
+                and np.any(coeffs != 0.0) and np.all(np.isfinite(coeffs)):
+            self._dist = coeffs.copy()
+        else:
+            self._dist = None
+
+    @property
+    def distorted(self) -> bool:
+        """Return whether the images have a lens distortion set (set_distortion)."""
+        return self._dist is not None and self._k is not None
+
+    def undistort_px(self, points_px: ArrayLike) -> NDArray[np.float64]:
+        """Return image points (N, 2) in the ideal image (as they are without a distortion)."""
+        pts = np.asarray(points_px, dtype=np.float64).reshape(-1, 2)
+        if self._dist is None or self._k is None:
+            return pts
+        return cv2.undistortPoints(pts.reshape(-1, 1, 2), self._k, self._dist,
+                                   P=self._k).reshape(-1, 2)
 
     def reset(self) -> None:
         """Forget the temporal state (region of interest, direction history, expectation)."""
@@ -315,9 +354,15 @@ class Tracker:
         """Drop the region of interest (the next frame searches the full frame or the gate)."""
         self._last_box = None
 
-    def position_m(self, u: float, v: float, depth_m: float
+    def position_m(self, u: float, v: float, depth_m: float, ideal: bool = False
                    ) -> tuple[float, float, float] | None:
-        """Return the position of pixel (u, v) at depth_m by the configured projection."""
+        """
+        Return the position of pixel (u, v) at depth_m by the configured projection.
+
+        :param ideal: (u, v) is already in the ideal (undistorted) image.
+        """
+        if self._dist is not None and not ideal:
+            u, v = (float(c) for c in self.undistort_px([[u, v]])[0])
         if self.config.projection == 'paper':
             return paper_position_m(u, v, self.config.paper_calibration, depth_m)
         if self._k is not None:
@@ -399,11 +444,12 @@ class Tracker:
         mask = clean_mask(threshold_hsv(hsv, c.band_hsv), c.morph_op, c.morph_kernel_px)
         best, best_area, candidates = None, c.min_area_px, 0
         e = self._expect
+        to_ideal = self.undistort_px if self.distorted else None
         for contour in find_contours(mask):
             area = cv2.contourArea(contour)
             if area > c.min_area_px:
                 candidates += 1
-                if area > best_area and (e is None or e.fits(contour, area, x0, y0)):
+                if area > best_area and (e is None or e.fits(contour, area, x0, y0, to_ideal)):
                     best, best_area = contour, area
         if best is None:
             return None
@@ -553,6 +599,14 @@ class Tracker:
         tip_end = corners[:2].mean(axis=0) - np.asarray(centroid_px)
         if tip_end[0] * direction[0] + tip_end[1] * direction[1] < 0.0:
             corners = corners[[2, 3, 0, 1]]  # keep the tip-first corner order
+        if self._dist is not None:
+            # The axis in the ideal image: its two points a band width apart, undistorted.
+            c0 = np.asarray(band.centroid_px)
+            step = max(band.width_px, 4.0) * np.asarray(direction)
+            a, b = self.undistort_px([c0 - step, c0 + step])
+            n = float(np.hypot(*(b - a)))
+            if n > 0.0:
+                direction = (float((b - a)[0] / n), float((b - a)[1] / n))
         angle = ig.direction_to_angle_deg(*direction)
         paper_angle = ig.paper_angle_deg(*direction)
         u, v = centroid_px
