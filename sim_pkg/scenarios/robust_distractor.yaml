@@ -1,7 +1,8 @@
 # Band-coloured things in view: a green patch on the tissue, a suture thread and a clip
-# that appear and disappear.
+# that appear and disappear, and gauze that hides the band for 10 frames (then 20) while
+# the patch is in view.
 name: robust_distractor
-description: Green patch, thread and clip appear and disappear near the instrument.
+description: Green patch, thread and clip come and go; gauze hides the band meanwhile.
 duration_s: 12.0
 seed: 1
 camera: {width: 640, height: 480, fovy_deg: 60.0, rate_hz: 30.0}
@@ -13,3 +14,5 @@ scene:
     - {kind: thread, frame: scene, xyz_m: [-0.03, 0.02, 0.12], euler_deg: [0.0, 70.0, 20.0],
        visible: [[1.0, 7.0]]}
     - {kind: clip, frame: scene, xyz_m: [0.0, 0.035, 0.12], visible: [[4.0, 10.0]]}
+    - {kind: gauze, frame: marker, size_m: [0.012, 0.012, 0.001], xyz_m: [0.0, 0.0, -0.02],
+       visible: [[3.0, 3.333], [9.0, 9.667]]}
