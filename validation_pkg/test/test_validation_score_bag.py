@@ -165,3 +165,63 @@ def test_report_shows_the_paper_chain_before_and_after_calibration(tmp_path: Pat
     assert after['overall'] > before['overall']
     report = (tmp_path / 'out' / 'report.md').read_text()
     assert 'before calibration' in report and 'after calibration' in report
+
+
+def _r2_by_hand(y: np.ndarray, f: np.ndarray) -> float:
+    # Eq. 33 written out: 100 (1 - sum (f - y)^2 / sum (y - mean y)^2).
+    mean_y = sum(y) / len(y)
+    return 100.0 * (1.0 - sum((f - y) ** 2) / sum((y - mean_y) ** 2))
+
+
+def _central_differences(t_s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    # Uniform spacing: (y[i+1] - y[i-1]) / 2 dt inside, one-sided first differences at the ends.
+    dt = t_s[1] - t_s[0]
+    assert np.allclose(np.diff(t_s), dt)
+    d = np.empty_like(y)
+    d[1:-1] = (y[2:] - y[:-2]) / (2.0 * dt)
+    d[0], d[-1] = (y[1] - y[0]) / dt, (y[-1] - y[-2]) / dt
+    return d
+
+
+def test_score_json_numbers_equal_a_hand_computation(tmp_path: Path) -> None:
+    # Every number below is computed here from the written series (truth positions, the
+    # camera matrix, the estimate's pixels), without the scorer's projection, matching,
+    # derivative or metric code; score.json is read back from disk.
+    spec = SyntheticSpec(frames=150, seed=11, pixel_offset_px=(1.5, -0.5), pixel_noise_px=0.8,
+                         angle_offset_deg=0.5, angle_noise_deg=0.4, angle_turns=0.4)
+    written = write_synthetic_bag(tmp_path / 'bag', spec)
+    score_bag(tmp_path / 'bag', tmp_path / 'out', FAST)
+    data = json.loads((tmp_path / 'out' / 'score.json').read_text())
+    (fx, _, cx), (_, fy, cy), _ = spec.k_matrix
+    x_m, y_m, z_m = written.truth_xyz_m.T
+    truth_u, truth_v = fx * x_m / z_m + cx, fy * y_m / z_m + cy
+    est_u, est_v = written.est_uv.T
+    t_s = (written.t_ns - written.t_ns[0]) * 1e-9
+    assert data['r2_percent']['x'] == pytest.approx(_r2_by_hand(truth_u, est_u), abs=1e-6)
+    assert data['r2_percent']['y'] == pytest.approx(_r2_by_hand(truth_v, est_v), abs=1e-6)
+    for axis, truth_px, est_px in (('x', truth_u, est_u), ('y', truth_v, est_v)):
+        v_truth, v_est = _central_differences(t_s, truth_px), _central_differences(t_s, est_px)
+        a_truth = _central_differences(t_s, v_truth)
+        a_est = _central_differences(t_s, v_est)
+        assert data['r2_velocity_percent'][axis] == pytest.approx(
+            _r2_by_hand(v_truth, v_est), abs=1e-6)
+        assert data['r2_acceleration_percent'][axis] == pytest.approx(
+            _r2_by_hand(a_truth, a_est), abs=1e-6)
+    # Noise of 0.8 px per frame at 30 Hz: the velocity R^2 is well below the position's and
+    # the acceleration's far below (the test can tell the three apart).
+    assert data['r2_velocity_percent']['x'] < data['r2_percent']['x'] - 1.0
+    assert data['r2_acceleration_percent']['x'] < data['r2_velocity_percent']['x'] - 1.0
+    # RMSE in pixels and of the lateral error in mm (the estimate's pixel at the truth's depth).
+    du, dv = est_u - truth_u, est_v - truth_v
+    assert data['rmse']['x_px'] == pytest.approx(np.sqrt(np.mean(du ** 2)), rel=1e-9)
+    assert data['rmse']['y_px'] == pytest.approx(np.sqrt(np.mean(dv ** 2)), rel=1e-9)
+    assert data['rmse']['position_px'] == pytest.approx(np.sqrt(np.mean(du ** 2 + dv ** 2)),
+                                                        rel=1e-9)
+    lateral_mm = np.hypot(du / fx * z_m, dv / fy * z_m) * 1000.0
+    assert data['rmse']['position_mm'] == pytest.approx(np.sqrt(np.mean(lateral_mm ** 2)),
+                                                        rel=1e-9)
+    # The angle error is the written offset plus noise, never near the wrap here.
+    d_angle = written.est_angle_deg - written.truth_angle_deg
+    assert np.abs(d_angle).max() < 10.0
+    assert data['rmse']['angle_deg'] == pytest.approx(np.sqrt(np.mean(d_angle ** 2)), rel=1e-9)
+    assert data['frames']['matched'] == 150
