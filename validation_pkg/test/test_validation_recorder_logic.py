@@ -86,42 +86,75 @@ def test_everything_submitted_is_written(tmp_path: Path):
     assert not recording.submit('/pose', POSE_CDR, 5000, 5000)
 
 
-def test_full_queue_drops_and_counts_without_blocking(tmp_path: Path, monkeypatch):
-    gate = threading.Event()
+def _stuck_disk(monkeypatch) -> tuple:
+    """Make BagWriter.write block until the returned gate opens; `entered` is set on a call."""
+    gate, entered = threading.Event(), threading.Event()
     original = BagWriter.write
 
     def slow_write(self, *args, **kwargs):
+        entered.set()
         gate.wait(5.0)   # the disk is stuck until the test opens the gate
         return original(self, *args, **kwargs)
 
     monkeypatch.setattr(BagWriter, 'write', slow_write)
+    return gate, entered
+
+
+def test_full_queue_drops_and_counts_without_blocking(tmp_path: Path, monkeypatch):
+    gate, entered = _stuck_disk(monkeypatch)
     recording = Recording(str(tmp_path / 'bag'), max_queue_messages=3)
     recording.add_topic('/pose', POSE_TYPE, [])
     start = time.monotonic()
-    accepted = sum(recording.submit('/pose', POSE_CDR, 1000 + i, 1000 + i) for i in range(20))
+    assert recording.submit('/pose', POSE_CDR, 1000, 1000)
+    # The writer takes the first message and is stuck writing it: from then on the queue
+    # holds exactly 3 more, and every further one is dropped.
+    assert entered.wait(5.0)
+    accepted = [recording.submit('/pose', POSE_CDR, 1001 + i, 1001 + i) for i in range(19)]
     assert time.monotonic() - start < 1.0   # submit never waits for the writer
+    assert accepted == [True] * 3 + [False] * 16
     stats = recording.stats()
     assert stats.topics['/pose'].received == 20
-    assert stats.dropped == 20 - accepted and 3 <= accepted <= 4   # 3 queued, 1 in hand
+    assert stats.dropped == 16 and stats.queued_messages == 3
     gate.set()
     summary = recording.stop()
-    assert summary.written['/pose'] == accepted
-    assert summary.dropped['/pose'] == 20 - accepted
+    assert summary.written['/pose'] == 4
+    assert summary.dropped['/pose'] == 16
+    with BagReader(tmp_path / 'bag') as reader:
+        assert [m.log_time_ns for m in reader.messages()] == [1000, 1001, 1002, 1003]
 
 
 def test_byte_bound_of_the_queue(tmp_path: Path, monkeypatch):
-    gate = threading.Event()
-    original = BagWriter.write
-    monkeypatch.setattr(BagWriter, 'write',
-                        lambda self, *a, **k: (gate.wait(5.0), original(self, *a, **k))[1])
+    # The documented bound: the bytes waiting in the queue never exceed max_queue_bytes; the
+    # writer holds one more message besides (the one it is writing).
+    gate, entered = _stuck_disk(monkeypatch)
     recording = Recording(str(tmp_path / 'bag'), max_queue_bytes=1000)
     recording.add_topic('/img', 'sensor_msgs/msg/Image', [])
-    big = bytes(600)
-    accepted = [recording.submit('/img', big, i + 1, i + 1) for i in range(5)]
+    assert recording.submit('/img', bytes(300), 1, 1)
+    assert entered.wait(5.0)
+    accepted = [recording.submit('/img', bytes(300), i + 2, i + 2) for i in range(5)]
+    assert accepted == [True, True, True, False, False]   # 900 bytes fit, 1200 would not
+    stats = recording.stats()
+    assert stats.queued_bytes == 900 <= 1000
     gate.set()
     summary = recording.stop()
-    assert accepted.count(True) <= 3 and accepted[0]
-    assert summary.written['/img'] == accepted.count(True)
+    assert summary.written['/img'] == 4 and summary.dropped['/img'] == 2
+
+
+def test_a_message_larger_than_the_byte_bound_is_queued_alone(tmp_path: Path, monkeypatch):
+    # A single message above the bound still goes through an empty queue (else a large image
+    # could never be recorded), and nothing else is queued behind it.
+    gate, entered = _stuck_disk(monkeypatch)
+    recording = Recording(str(tmp_path / 'bag'), max_queue_bytes=1000)
+    recording.add_topic('/img', 'sensor_msgs/msg/Image', [])
+    assert recording.submit('/img', bytes(10), 1, 1)
+    assert entered.wait(5.0)
+    accepted = [recording.submit('/img', bytes(n), i + 2, i + 2)
+                for i, n in enumerate((1500, 10, 1500))]
+    assert accepted == [True, False, False]
+    assert recording.stats().queued_bytes == 1500
+    gate.set()
+    summary = recording.stop()
+    assert summary.written['/img'] == 2 and summary.dropped['/img'] == 2
 
 
 def test_write_failure_stops_writing_and_is_reported(tmp_path: Path, monkeypatch):
