@@ -324,12 +324,39 @@ def _absurd(pose: PoseStamped) -> PoseStamped:
     return pose
 
 
-@pytest.mark.parametrize('tool', sorted(TOOLS))
-def test_absurd_finite_positions_give_only_the_tools_own_lines(
-        good: Path, tmp_path: Path, tool: str) -> None:
-    bag = copy_bag(good, tmp_path / 'absurd', ESTIMATE, _absurd)
-    out = tmp_path / ('out' if tool == 'score_bag' else 'cal.yaml')
-    proc = run(tool, bag, out, *(['--source', 'estimate'] if tool != 'score_bag' else []))
-    assert proc.returncode in (0, 1) and 'Traceback' not in proc.stderr, proc.stderr
+def _absurd_once(index: int) -> Callable[[PoseStamped], PoseStamped]:
+    seen = {'n': 0}
+
+    def change(pose: PoseStamped) -> PoseStamped:
+        seen['n'] += 1
+        return _absurd(pose) if seen['n'] == index + 1 else pose
+    return change
+
+
+# With absurd finite positions the two tools legitimately differ: score_bag scores the image
+# series (the estimate's pixels) and only leaves out the paper chain with a warning, exit 0;
+# calibrate_tracker has nothing but that fit to deliver, so it refuses, exit 1, no file.
+@pytest.mark.parametrize('which', ['every', 'one'])
+def test_score_bag_scores_absurd_positions_without_the_paper_chain(
+        good: Path, tmp_path: Path, which: str) -> None:
+    bag = copy_bag(good, tmp_path / 'absurd', ESTIMATE,
+                   _absurd if which == 'every' else _absurd_once(30))
+    proc = run('score_bag', bag, tmp_path / 'out')
+    assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert lines and all(line.startswith(f'{tool}: ') for line in lines), proc.stderr
+    assert lines == [line for line in lines if line.startswith('score_bag: warning: ')]
+    assert any('paper chain not evaluated: x (eq. 7)' in line for line in lines), lines
+    assert (tmp_path / 'out' / 'score.json').is_file()
+
+
+@pytest.mark.parametrize('which', ['every', 'one'])
+def test_calibrate_tracker_refuses_absurd_positions_in_one_line(
+        good: Path, tmp_path: Path, which: str) -> None:
+    bag = copy_bag(good, tmp_path / 'absurd', ESTIMATE,
+                   _absurd if which == 'every' else _absurd_once(30))
+    out = tmp_path / 'cal.yaml'
+    line = assert_one_line_error(run('calibrate_tracker', bag, out, '--source', 'estimate'),
+                                 'calibrate_tracker', 'x (eq. 7)')
+    # Every x at 1e300: no spread left to fit; one of them: the fit overflows.
+    assert ('do not vary enough' if which == 'every' else 'absurd values') in line
+    assert not out.exists()

@@ -69,14 +69,25 @@ def fit_quadratic(x: ArrayLike, y: ArrayLike, what: str = 'quadratic') -> Quadra
     if np.unique(np.round(xa, 9)).size < 3:
         raise CalibrationFitError(f'{what}: the samples do not vary enough to fit a quadratic')
     # Centre and scale x for conditioning, then convert back to plain coefficients.
-    mu, sigma = float(xa.mean()), float(xa.std()) or 1.0
-    z = (xa - mu) / sigma
-    d0, d1, d2 = np.linalg.lstsq(np.vander(z, 3, increasing=True), ya, rcond=None)[0]
-    c2 = d2 / sigma ** 2
-    c1 = d1 / sigma - 2.0 * d2 * mu / sigma ** 2
-    c0 = d0 - d1 * mu / sigma + d2 * mu ** 2 / sigma ** 2
-    fit = QuadraticFit((float(c0), float(c1), float(c2)), 0.0, 0.0, int(xa.size))
-    r = fit(xa) - ya
+    # numpy scalars, not floats: an absurd input (1e300) overflows to inf instead of raising
+    # OverflowError, and is refused below.
+    with np.errstate(all='ignore'):
+        mu, sigma = xa.mean(), xa.std()
+        sigma = sigma if sigma > 0.0 else np.float64(1.0)
+        z = (xa - mu) / sigma
+        finite = bool(np.isfinite(z).all() and np.isfinite(ya).all())
+        if finite:
+            d0, d1, d2 = np.linalg.lstsq(np.vander(z, 3, increasing=True), ya, rcond=None)[0]
+            c2 = d2 / sigma ** 2
+            c1 = d1 / sigma - 2.0 * d2 * mu / sigma ** 2
+            c0 = d0 - d1 * mu / sigma + d2 * mu ** 2 / sigma ** 2
+            fit = QuadraticFit((float(c0), float(c1), float(c2)), 0.0, 0.0, int(xa.size))
+            r = fit(xa) - ya
+            finite = bool(np.isfinite(fit.coeffs).all() and np.isfinite(r).all())
+    if not finite:
+        raise CalibrationFitError(
+            f'{what}: the fit overflows (|x| up to {np.abs(xa).max():.3g}, |y| up to '
+            f'{np.abs(ya).max():.3g}): the samples hold absurd values')
     return QuadraticFit(fit.coeffs, float(np.sqrt(np.mean(r * r))), float(np.abs(r).max()),
                         int(xa.size))
 
