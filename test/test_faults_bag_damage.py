@@ -122,13 +122,16 @@ def test_chunk_index_pointing_outside_the_file_is_a_warning(good: Path, tmp_path
     bag = _damaged_copy(good, tmp_path / 'bag', bytes(data))
     proc = subprocess.run(COMMANDS[tool](bag, tmp_path / 'out'), env=os.environ.copy(),
                           capture_output=True, text=True, timeout=120)
-    assert 'Traceback' not in proc.stderr, proc.stderr
+    # A warning, not an error: the tool finishes (exit 0) and names the damage.
+    assert proc.returncode == 0 and 'Traceback' not in proc.stderr, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert all(line.startswith(f'{tool}: ') for line in lines), proc.stderr
-    if proc.returncode == 0:
-        assert any(expected in line for line in lines), proc.stderr
-    else:
-        assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+    assert any(line.startswith(f'{tool}: warning: ') and expected in line for line in lines), \
+        proc.stderr
+    output = {'score_bag': tmp_path / 'out' / 'score.json',
+              'calibrate_tracker': tmp_path / 'out.yaml',
+              'retrack_bag': tmp_path / 'out' / 'metadata.yaml'}[tool]
+    assert output.is_file(), proc.stderr
 
 
 # -- the same recording in the layouts other rosbag2 versions write --------------------------
