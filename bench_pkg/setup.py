@@ -27,6 +27,7 @@ setup(
             'bench_profile = bench_pkg.live_profile:main',
             'bench_recorder = bench_pkg.recorder:main',
             'bench_score = bench_pkg.score:main',
+            'bench_network = bench_pkg.network:main',
         ],
     },
 )

@@ -25,7 +25,7 @@ NEEDS_ROOT = pytest.mark.skipif(missing_requirements() is not None,
 
 # A receiver that counts datagrams on a port (unicast and the group) until 1 s of silence,
 # and a sender of N datagrams; both bounded in time by the subprocess timeouts below.
-RECEIVER = '''
+RECEIVER = """
 import socket, struct, sys
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -43,8 +43,8 @@ try:
 except socket.timeout:
     pass
 print(n, nbytes, flush=True)
-'''
-SENDER = '''
+"""
+SENDER = """
 import socket, sys, time
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
@@ -53,7 +53,7 @@ for _ in range(count):
     s.sendto(b'x' * size, (sys.argv[1], 7411))
     if pause_s:
         time.sleep(pause_s)
-'''
+"""
 
 
 def _send_and_count(hosts: VirtualHosts, src: str, dst: str, to_address: str, count: int,
@@ -127,11 +127,13 @@ def test_loss_rule_drops_and_counts_its_fraction():
         sent = 4000
         n, _ = _send_and_count(hosts, 'camera', 'tracker', hosts.address('tracker'), sent,
                                200, 0.0002)
-        dropped = hosts.link_counters()['tracker']['dropped']
+        counters = hosts.link_counters()['tracker']
+        dropped = counters['dropped']
         # Binomial: 400 +- 19 expected; 6 sigma either side.
-        assert 280 <= sent - n <= 520
-        # Every datagram lost on the cable is counted by it (ARP and IPv6 traffic add a few).
-        assert sent - n <= dropped <= sent - n + 10
+        assert 280 <= dropped <= 520
+        # Every datagram lost is counted: by the cable (which also drops a few ARP and IPv6
+        # packets) or, on a starved machine, by the receiver's full socket buffer.
+        assert dropped - 10 <= sent - n <= dropped + counters['udp_receive_buffer_errors']
 
 
 @NEEDS_ROOT
@@ -169,6 +171,9 @@ def test_launch_file_network_argument(monkeypatch):
     env = dict(a.args for a in actions if type(a).__name__ == 'SetEnvironmentVariable')
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).name == 'fastdds_network_profile.xml'
+    reliable = {a.kwargs['name'] for a in actions if type(a).__name__ == 'Node'
+                and a.kwargs['parameters'][-1].get('image_reliable')}
+    assert reliable == {'sim_node', 'tracker_node'}
     actions, _ = agreement._run_launch_file(monkeypatch, network='false')
     assert not [a for a in actions if type(a).__name__ == 'SetEnvironmentVariable']
 

@@ -112,3 +112,25 @@ def test_ctrl_c_mid_run_removes_the_hosts(tmp_path):
             proc.communicate(timeout=30)
     assert proc.returncode == 130, stderr[-2000:]
     assert _our_namespaces(proc.pid) == []
+
+
+def test_compressed_images_fit_a_100_mbit_link(tmp_path):
+    # Raw images (221 Mbit/s) cannot cross a 100 Mbit/s cable; JPEG ones (about 6 Mbit/s)
+    # arrive whole: every frame recorded (as CompressedImage) and tracked. The raw visibility
+    # mask (74 Mbit/s, reliable) is left out: with it the recorder's cable overflows (measured:
+    # 86 of 90 images recorded).
+    out = tmp_path / 'run'
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)
+    result = subprocess.run([*_command(out, DURATION_S), '--image-transport', 'compressed',
+                             '--link-rate', '100', '--no-marker-mask'], cwd=ROOT, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    images = json.loads((out / 'run.json').read_text())['images']
+    assert images['published'] == DURATION_S * 30
+    assert images['recorded'] == images['published']
+    assert images['tracker_received'] >= MIN_TRACKED * images['published']
+    link = json.loads((out / 'link.json').read_text())['into_host']
+    # Measured: 27 KB a frame into the tracker host (2.5 MB for 90 frames), nothing dropped.
+    assert link['tracker']['sent_bytes'] < images['published'] * IMAGE_BYTES / 10
+    assert link['tracker']['dropped'] == 0 and link['recorder']['dropped'] == 0

@@ -34,7 +34,7 @@ import time
 from typing import Any, Callable
 
 from bag_pkg.reader import BagReader
-from bench_pkg import bag, live_graph, recorder, score, sim, tracker
+from bench_pkg import bag, live_graph, network, recorder, score, sim, tracker
 from bench_pkg.report import bench_main, BenchError, require, text_table, write_json
 from common_pkg.contract import (CAMERA_INFO_TOPIC, DIAGNOSTICS_TOPIC, IMAGE_TOPIC,
                                  TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC)
@@ -62,12 +62,14 @@ class Sizes:
     score_frames: int
     bag_frames: int
     section_timeout_s: float
+    # Sim time of each run across virtual hosts (needs root); 0: the section is skipped.
+    network_duration_s: float = 0.0
 
 
 DEFAULT_SIZES = Sizes(tracker_frames=300, retrack_copies=2, live_count=300,
                       live_flat_out_count=300, pipeline_duration_s=10.0, sim_frames=150,
                       recorder_duration_s=10.0, score_frames=1500, bag_frames=300,
-                      section_timeout_s=600.0)
+                      section_timeout_s=600.0, network_duration_s=10.0)
 QUICK_SIZES = Sizes(tracker_frames=40, retrack_copies=1, live_count=60, live_flat_out_count=60,
                     pipeline_duration_s=3.0, sim_frames=30, recorder_duration_s=2.0,
                     score_frames=200, bag_frames=60, section_timeout_s=240.0)
@@ -224,10 +226,18 @@ def section_bag(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     return bag.run_benchmark(sizes.bag_frames, workdir=workdir)
 
 
+def section_network(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
+    """Run the pipeline across virtual hosts per link condition and image transport."""
+    if sizes.network_duration_s <= 0.0:
+        return {'not_measured': 'skipped by --quick (12 pipeline runs)'}
+    return network.measure_network(workdir, duration_s=sizes.network_duration_s,
+                                   timeout_s=sizes.section_timeout_s / 2)
+
+
 SECTIONS: dict[str, Callable[[Sizes, Path, int], dict[str, Any]]] = {
     'tracker': section_tracker, 'live': section_live, 'pipeline': section_pipeline,
     'sim': section_sim, 'recorder': section_recorder, 'score': section_score,
-    'bag': section_bag}
+    'bag': section_bag, 'network': section_network}
 
 
 # --- figures and table -------------------------------------------------------------------
@@ -293,6 +303,7 @@ def extract_figures(s: dict[str, Any]) -> dict[str, float]:
         'bag_read_small_GBps': _get(bag, 'read_small_GBps_of_bag'),
         'bag_read_all_GBps': _get(bag, 'read_all_GBps_of_bag'),
     })
+    f.update(network.flat_figures(s.get('network', {})))
     return f
 
 
@@ -401,6 +412,7 @@ def build_rows(f: dict[str, float]) -> list[Row]:
             f'mcap library Writer, zstd-1 {_n(f["bag_write_mcap_library_MBps"], ".0f")}',
             _ratio(f['bag_write_MBps'], f['bag_write_mcap_library_MBps']), None),
     ]
+    rows += [Row(*row) for row in network.table_rows(f)]
     return rows
 
 
@@ -501,8 +513,10 @@ def run_all(quick: bool, out: Path, sections: list[str], domain_id: int) -> int:
         for name in sections:
             print(f'{PROG}: {name} ...', file=sys.stderr, flush=True)
             t0 = time.monotonic()
+            # The network section is 12 pipeline runs of about 50 s each.
             res, err = run_section_child(name, quick, domain_id, Path(tmp), env,
-                                         sizes.section_timeout_s + 60)
+                                         (sizes.section_timeout_s + 60) *
+                                         (3 if name == 'network' else 1))
             wall[name] = time.monotonic() - t0
             if err:
                 errors[name] = err

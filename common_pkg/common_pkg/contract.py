@@ -29,6 +29,8 @@ CAMERA_NAMESPACE = '/ECM/camera'
 IMAGE_TOPIC = f'{CAMERA_NAMESPACE}/image_raw'
 CAMERA_INFO_TOPIC = f'{CAMERA_NAMESPACE}/camera_info'
 COMPRESSED_SUFFIX = '/compressed'
+# image_transport's compressed transport of the camera (sim_node/tracker_node image_transport)
+IMAGE_COMPRESSED_TOPIC = f'{IMAGE_TOPIC}{COMPRESSED_SUFFIX}'
 
 CAMERA_SITE = 'ECM_camera'
 OPTICAL_FRAME = 'ECM_camera_optical'
@@ -137,7 +139,8 @@ RCM_SITE = site_name(PSM, 'rcm')
 
 # What the recorder records by default: everything the scorer and retrack_bag need.
 RECORDED_TOPICS = (
-    IMAGE_TOPIC, CAMERA_INFO_TOPIC, PSM_JS_TOPIC, PSM_JAW_JS_TOPIC, ECM_JS_TOPIC,
+    IMAGE_TOPIC, IMAGE_COMPRESSED_TOPIC, CAMERA_INFO_TOPIC, PSM_JS_TOPIC, PSM_JAW_JS_TOPIC,
+    ECM_JS_TOPIC,
     TRUTH_MARKER_POSE_TOPIC, TRUTH_TOOL_TIP_POSE_TOPIC, TRUTH_MARKER_MASK_TOPIC,
     TRACKER_POSE_TOPIC, TRACKER_POSE_COV_TOPIC, TRACKER_STATUS_TOPIC, DIAGNOSTICS_TOPIC,
     CLOCK_TOPIC,

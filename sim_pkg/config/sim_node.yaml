@@ -19,4 +19,7 @@
     reader_timeout_s: 10.0
     linger_s: 0.5
     ack_timeout_s: 10.0
+    image_transport: raw
+    jpeg_quality: 90
+    image_reliable: false
     publish_dvrk_topics: false

@@ -13,6 +13,7 @@ from typing import Any, Mapping
 
 from common_pkg.contract import DEFAULT_SCENARIO
 from common_pkg.params import check_value, ParamSpec
+from sim_pkg.compressed_image import DEFAULT_JPEG_QUALITY, IMAGE_TRANSPORTS
 from sim_pkg.errors import ParameterError, ScenarioError
 from sim_pkg.scenario import (load_scenario, MAX_IMAGE_SIDE_PX, MAX_RATE_HZ, parse_band_rgb,
                               Scenario)
@@ -66,6 +67,15 @@ PARAMETERS = (
     ParamSpec('ack_timeout_s', 10.0,
               'after the last frame, wait up to this long (wall time) for every reliable '
               'reader to acknowledge every message, then exit', 0.0, 600.0),
+    ParamSpec('image_transport', 'raw',
+              'raw: sensor_msgs/Image on the image topic; compressed: only a JPEG '
+              'sensor_msgs/CompressedImage on the image topic + /compressed (for '
+              'constrained links)', choices=IMAGE_TRANSPORTS),
+    ParamSpec('jpeg_quality', DEFAULT_JPEG_QUALITY,
+              'JPEG quality of image_transport compressed', 1, 100),
+    ParamSpec('image_reliable', False,
+              'images reliable, last 5 kept (lost fragments are sent again: for lossy links); '
+              'false: best effort, the sensor-data QoS'),
     ParamSpec('publish_dvrk_topics', False,
               "also publish the dVRK's /PSM1/measured_cp (tool tip in PSM1_rcm) and "
               '/PSM1/setpoint_js (the commanded joints)'),
@@ -94,6 +104,9 @@ class SimNodeConfig:
     reader_timeout_s: float = 10.0
     linger_s: float = 0.5
     ack_timeout_s: float = 10.0
+    image_transport: str = 'raw'
+    jpeg_quality: int = DEFAULT_JPEG_QUALITY
+    image_reliable: bool = False
     publish_dvrk_topics: bool = False
 
 

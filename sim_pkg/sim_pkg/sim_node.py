@@ -18,9 +18,9 @@ import time
 
 from builtin_interfaces.msg import Time
 from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ECM_JS_TOPIC,
-                                 IMAGE_TOPIC, OPTICAL_FRAME, PSM_JAW_JS_TOPIC, PSM_JS_TOPIC,
-                                 PSM_MEASURED_CP_TOPIC, PSM_SETPOINT_JS_TOPIC,
-                                 TRUTH_MARKER_MASK_TOPIC)
+                                 IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
+                                 PSM_JAW_JS_TOPIC, PSM_JS_TOPIC, PSM_MEASURED_CP_TOPIC,
+                                 PSM_SETPOINT_JS_TOPIC, TRUTH_MARKER_MASK_TOPIC)
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import ns_to_stamp
@@ -36,8 +36,9 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
                        ReliabilityPolicy)
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from sim_pkg import dh, dvrk_topics
+from sim_pkg.compressed_image import encode_jpeg, JPEG_FORMAT
 from sim_pkg.errors import SimError
 from sim_pkg.run_stats import Pacer, RunStats
 from sim_pkg.sim_config import config_from_values, load_config_scenario, PARAMETERS
@@ -78,7 +79,12 @@ class SimNode(Node):
         self.pub_jaw = self.create_publisher(JointState, PSM_JAW_JS_TOPIC, RELIABLE_DEEP)
         self.pub_ecm = self.create_publisher(JointState, ECM_JS_TOPIC, RELIABLE_DEEP)
         self.pub_info = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, RELIABLE_DEEP)
-        self.pub_image = self.create_publisher(Image, IMAGE_TOPIC, qos_profile_sensor_data)
+        # compressed: only the JPEG topic, so that no raw image crosses a constrained link
+        image_qos = image_qos_profile(self.config.image_reliable)
+        self.pub_image = (
+            self.create_publisher(CompressedImage, IMAGE_COMPRESSED_TOPIC, image_qos)
+            if self.config.image_transport == 'compressed'
+            else self.create_publisher(Image, IMAGE_TOPIC, image_qos))
         # the visibility truth: reliable and deep like the other truths the scorer needs
         self.pub_mask = self.create_publisher(Image, TRUTH_MARKER_MASK_TOPIC, RELIABLE_DEEP) \
             if self.config.publish_marker_mask else None
@@ -159,8 +165,13 @@ class SimNode(Node):
         img.encoding = 'rgb8'
         img.is_bigendian = 0
         img.step = 3 * img.width
-        img.data = frame.rgb.tobytes()
-        self.pub_image.publish(img)
+        if self.config.image_transport == 'compressed':
+            self.pub_image.publish(CompressedImage(
+                header=img.header, format=JPEG_FORMAT,
+                data=encode_jpeg(frame.rgb, self.config.jpeg_quality)))
+        else:
+            img.data = frame.rgb.tobytes()
+            self.pub_image.publish(img)
         if self.pub_mask is not None and frame.marker_mask is not None:
             mask = Image()
             mask.header = img.header  # the image's stamp and optical frame
@@ -288,6 +299,14 @@ class SimNode(Node):
 
 
 _SEGMENT_RE = re.compile(r'<segment_size>\s*(\d+)\s*</segment_size>')
+
+
+def image_qos_profile(reliable: bool) -> QoSProfile:
+    """Return the camera images' QoS: sensor-data, or the same reliable (for lossy links)."""
+    if not reliable:
+        return qos_profile_sensor_data
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
+                      reliability=ReliabilityPolicy.RELIABLE)
 
 
 def check_image_transport(width_px: int, height_px: int) -> None:

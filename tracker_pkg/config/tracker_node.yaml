@@ -11,6 +11,8 @@
     frame_id: 'ECM_camera_optical'  # frame of the estimates; empty: the image header frame
     pose_queue_depth: 100  # depth of the reliable pose publisher queue
     frame_queue_size: 4  # frames waiting for the worker at most; full: the oldest is dropped
+    image_transport: raw  # raw: Image on image_topic; compressed: also image_topic/compressed
+    image_reliable: false  # true: images reliable (lossy links)
     publish_overlay: true  # publish the overlay image
     overlay_max_rate_hz: 10.0  # overlay publishing rate limit (wall clock); 0 = every frame
     diagnostics_period_s: 1.0  # period of /diagnostics

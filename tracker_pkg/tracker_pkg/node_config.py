@@ -21,6 +21,7 @@ from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
 from common_pkg.errors import ParameterError, YamlInputError
 from common_pkg.params import check_values, ParamSpec
 from common_pkg.yaml_io import load_yaml
+from tracker_pkg.compressed_image import IMAGE_TRANSPORTS
 from tracker_pkg.core.estimator import EstimatorConfig, PARTIAL_POLICIES
 from tracker_pkg.core.motion_filter import FilterConfig
 from tracker_pkg.core.projection import load_calibration, PROJECTIONS
@@ -50,6 +51,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('frame_queue_size', 4,
               'frames waiting for the worker at most; a full queue drops the oldest (counted)',
               1, 100),
+    ParamSpec('image_transport', 'raw',
+              'raw: sensor_msgs/Image on image_topic; compressed: also image_topic + '
+              '/compressed (sensor_msgs/CompressedImage, JPEG or PNG), as a constrained link '
+              'carries it', choices=IMAGE_TRANSPORTS),
+    ParamSpec('image_reliable', False,
+              'subscribe to images reliably (lost fragments are sent again when the camera '
+              'publishes reliably: for lossy links); false: best effort, the sensor-data QoS'),
     ParamSpec('publish_overlay', True, 'publish the overlay image'),
     ParamSpec('overlay_max_rate_hz', 10.0,
               'overlay publishing rate limit (wall clock); 0 = every frame', 0.0, 1000.0),
@@ -155,6 +163,8 @@ class NodeConfig:
     calibration_file: str
     tracker: TrackerConfig
     estimator: EstimatorConfig = EstimatorConfig()
+    image_transport: str = 'raw'
+    image_reliable: bool = False
 
 
 _TOPIC_PARAMETERS = ('image_topic', 'camera_info_topic', 'pose_topic', 'pose_cov_topic',
@@ -245,7 +255,8 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         publish_overlay=v['publish_overlay'],
         overlay_max_rate_hz=v['overlay_max_rate_hz'],
         diagnostics_period_s=v['diagnostics_period_s'], opencv_threads=v['opencv_threads'],
-        calibration_file=v['calibration_file'], tracker=tracker, estimator=estimator)
+        calibration_file=v['calibration_file'], tracker=tracker, estimator=estimator,
+        image_transport=v['image_transport'], image_reliable=v['image_reliable'])
 
 
 def tracker_config_from_values(values: Mapping[str, Any]) -> TrackerConfig:

@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Any
 
-from common_pkg.contract import DIAGNOSTICS_TOPIC, PSM
+from common_pkg.contract import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC, PSM
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import header_ns
@@ -27,7 +27,8 @@ import numpy as np
 from rclpy.exceptions import InvalidTopicNameException, NameValidationException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from tracker_pkg.compressed_image import decode_compressed
 from tracker_pkg.core.estimator import Estimate, Estimator
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
 from tracker_pkg.core.overlay import draw_overlay
@@ -98,7 +99,14 @@ class TrackerNode(Node):
                                                    qos_profile_sensor_data)
                              if c.publish_overlay else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(Image, c.image_topic, self._on_image, qos_profile_sensor_data)
+        image_qos = qos_profile_sensor_data if not c.image_reliable else QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
+            reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(Image, c.image_topic, self._on_image, image_qos)
+        if c.image_transport == 'compressed':
+            # image_transport's compressed topic beside the raw one: frames of either count
+            self.create_subscription(CompressedImage, c.image_topic + COMPRESSED_SUFFIX,
+                                     self._on_image, image_qos)
         self.create_subscription(CameraInfo, c.camera_info_topic, self._on_camera_info,
                                  qos_profile_sensor_data)
         self.create_timer(c.diagnostics_period_s, self._publish_diagnostics)
@@ -142,7 +150,8 @@ class TrackerNode(Node):
     def _process(self, msg: Image, received: float) -> None:
         t0 = time.perf_counter()
         try:
-            rgb = image_msg_to_rgb(msg)
+            rgb = (decode_compressed(msg.format, msg.data)
+                   if isinstance(msg, CompressedImage) else image_msg_to_rgb(msg))
         except ImageFormatError as exc:
             self.bad_images += 1
             self.get_logger().error(f'bad image on {self.config.image_topic}: {exc}',

@@ -8,6 +8,7 @@
     # of the contract; add /PSM1/tracker/overlay to record the overlay images too.
     topics:
       - /ECM/camera/image_raw
+      - /ECM/camera/image_raw/compressed
       - /ECM/camera/camera_info
       - /PSM1/measured_js
       - /PSM1/jaw/measured_js

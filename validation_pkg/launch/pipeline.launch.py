@@ -6,9 +6,10 @@ scenario's band colour and the tracker settings included) as launch_scripts/run_
 are built by validation_pkg.pipeline.graph.pipeline_nodes. Arguments: scenario, duration (s of
 sim time; 0 = the scenario's), bag (the bag directory to create), seed (-1 = the scenario's),
 method (fast or paper; empty = the params' method), tracker_params (a ROS 2 params file of
-tracker_node; empty = none), network (true: the UDP-only Fast DDS profile for nodes on several
-computers and discovery on the subnet instead of this machine only). The launch ends when the simulator finishes; score the recording
-with `ros2 run validation_pkg score_bag BAG`.
+tracker_node; empty = none), network (true: the UDP-only Fast DDS profile for nodes on
+several computers, discovery on the subnet instead of this machine only, reliable images).
+The launch ends when the simulator finishes; score the recording with
+`ros2 run validation_pkg score_bag BAG`.
 """
 import os
 
@@ -23,7 +24,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes,
                                            TrackerSettings)
-from validation_pkg.pipeline.network_run import NETWORK_PROFILE_FILE
+from validation_pkg.pipeline.network_run import NETWORK_PROFILE_FILE, TRANSPORT_NODES
 
 
 def _share_file(relative):
@@ -42,13 +43,17 @@ def _nodes(context):
         seed=None if seed < 0 else seed,
         tracker=TrackerSettings(method=method or None, params_file=params or None))
     actions = []
-    if LaunchConfiguration('network').perform(context).lower() in ('true', '1'):
+    network = LaunchConfiguration('network').perform(context).lower() in ('true', '1')
+    if network:
         # Nodes on several computers: no shared memory, large UDP buffers (see the profile).
         actions += [SetEnvironmentVariable(DDS_PROFILE_ENV, _share_file(NETWORK_PROFILE_FILE)),
                     SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')]
     for spec in specs:
+        overrides = dict(spec.overrides)
+        if network and spec.name in TRANSPORT_NODES:
+            overrides['image_reliable'] = True  # as run_pipeline --network does
         node = Node(package=spec.package, executable=spec.executable, name=spec.name,
-                    parameters=[_share_file(f) for f in spec.params_files] + [spec.overrides],
+                    parameters=[_share_file(f) for f in spec.params_files] + [overrides],
                     output='screen')
         actions.append(node)
         if spec.drives_the_run:

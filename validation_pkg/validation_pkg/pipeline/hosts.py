@@ -353,4 +353,3 @@ def enter_namespace(hosts: VirtualHosts, host: str) -> Callable[[], None]:
         finally:
             os.close(home)
     return back
-

@@ -25,6 +25,8 @@ HOSTS = ('camera', 'tracker', 'recorder')
 NODE_HOSTS = {'sim_node': 'camera', 'tracker_node': 'tracker', 'kinematics_node': 'tracker',
               'recorder_node': 'recorder'}
 MONITOR_HOST = 'recorder'
+# The nodes with an image_transport parameter: the camera and its consumer.
+TRANSPORT_NODES = ('sim_node', 'tracker_node')
 
 
 def add_network_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +41,14 @@ def add_network_arguments(parser: argparse.ArgumentParser) -> None:
                        help='run sim_node on host camera, tracker_node and kinematics_node on '
                             'host tracker, recorder_node on host recorder (network namespaces '
                             'with 10.200.0.0/24 inside them only; implies --network)')
+    group.add_argument('--image-transport', choices=('raw', 'compressed'), default='raw',
+                       help="the camera's transport: raw (sensor_msgs/Image, 221 Mbit/s at "
+                            '640x480 and 30 Hz) or compressed (JPEG CompressedImage on the '
+                            'image topic + /compressed, for constrained links) (default raw)')
+    group.add_argument('--no-marker-mask', action='store_true',
+                       help="sim_node without the band's visibility mask (raw mono8, 74 Mbit/s "
+                            'at 640x480 and 30 Hz, reliable: more than compressed images need on '
+                            'a constrained link); the score then has no detection metrics')
     group.add_argument('--link-loss', type=float, default=None, metavar='PCT',
                        help='with --hosts: drop this percentage of packets on every cable')
     group.add_argument('--link-rate', type=float, default=None, metavar='MBIT',
@@ -79,6 +89,8 @@ class NetworkSetup:
         self.hosts: VirtualHosts | None = (VirtualHosts(HOSTS, self.condition)
                                            if args.hosts else None)
         self._share = share
+        self.image_transport = getattr(args, 'image_transport', 'raw')
+        self.marker_mask = not getattr(args, 'no_marker_mask', False)
         self._back: Callable[[], None] | None = None
 
     @property
@@ -100,11 +112,20 @@ class NetworkSetup:
         self._back = enter_namespace(self.hosts, MONITOR_HOST)
 
     def place(self, nodes: list) -> None:
-        """Prefix each node's command so that it starts on its host."""
-        if self.hosts is None:
-            return
+        """Set the camera's transport; prefix each node's command to start on its host."""
         for node in nodes:
-            node.command = self.hosts.command(NODE_HOSTS[node.name], node.command)
+            if node.name in TRANSPORT_NODES:
+                if self.image_transport != 'raw':
+                    node.command = [*node.command, '-p',
+                                    f'image_transport:={self.image_transport}']
+                if self.network:
+                    # A best-effort image is lost with any one of its ~650 fragments (900
+                    # KB): at 0.1 % packet loss half of them; reliable resends the fragment.
+                    node.command = [*node.command, '-p', 'image_reliable:=true']
+            if node.name == 'sim_node' and not self.marker_mask:
+                node.command = [*node.command, '-p', 'publish_marker_mask:=false']
+            if self.hosts is not None:
+                node.command = self.hosts.command(NODE_HOSTS[node.name], node.command)
 
     def link_counters(self) -> dict[str, dict[str, int]] | None:
         """Return the cables' counters (None without --hosts)."""

@@ -19,7 +19,7 @@ import time
 from bag_pkg.errors import BagError
 from bag_pkg.reader import BagReader
 from common_pkg.cli import run_cli
-from common_pkg.contract import DEFAULT_SCENARIO, IMAGE_TOPIC
+from common_pkg.contract import DEFAULT_SCENARIO, IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC
 from common_pkg.output_files import write_text_atomic
 from sim_pkg.errors import SimError
 from sim_pkg.scenario import load_scenario
@@ -272,12 +272,13 @@ def scenario_image_size(scenario: str) -> tuple[int, int]:
 
 
 def recorded_images(bag_dir: Path) -> int | None:
-    """Return the camera images in a finished bag (its metadata), None when unreadable."""
+    """Return the camera images (raw or compressed) in a finished bag, None when unreadable."""
     try:
-        info = BagReader(str(bag_dir)).topics.get(IMAGE_TOPIC)
+        topics = BagReader(str(bag_dir)).topics
     except BagError:
         return None
-    return info.message_count if info is not None else 0
+    return sum(topics[t].message_count for t in (IMAGE_TOPIC, IMAGE_COMPRESSED_TOPIC)
+               if t in topics)
 
 
 def _images_summary(monitor: PipelineMonitor, recorded: int | None,
