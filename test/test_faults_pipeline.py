@@ -2,6 +2,7 @@
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -160,22 +161,42 @@ def test_sigterm_mid_run_finishes_the_bag_and_writes_run_json(tmp_path):
     assert not _alive(str(out))
 
 
+def _nodes_in_domain(domain: str) -> list[str]:
+    """Return the node processes running with this ROS_DOMAIN_ID (read from /proc)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            environ = Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
+            cmdline = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if f'ROS_DOMAIN_ID={domain}'.encode() in environ and \
+                any(part.endswith(b'_node') for part in cmdline):
+            found.append(b' '.join(cmdline).decode(errors='replace'))
+    return found
+
+
 @pytest.mark.slow
 def test_sigkill_of_run_pipeline_stops_the_nodes_and_the_bag_is_finished(tmp_path):
     out = tmp_path / 'run'
     proc = _run_pipeline(['--out', str(out), '--quiet', '--duration', '20'])
+    domain = re.search(r'domain (\d+)', proc.stderr.readline()).group(1)
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(_alive(str(out / 'bag'))) < 1:
+    while time.monotonic() < deadline and not (out / 'logs' / 'sim_node.log').exists():
         time.sleep(0.2)
     time.sleep(3.0)
+    running = _nodes_in_domain(domain)
+    assert len(running) == 4, running
     proc.kill()
     proc.communicate(timeout=10)
     deadline = time.monotonic() + 15
-    while time.monotonic() < deadline and _alive(str(out)):
-        time.sleep(0.2)
-    assert not _alive(str(out))   # every node stopped by itself (measured: within ~1-2 s)
+    while time.monotonic() < deadline and _nodes_in_domain(domain):
+        time.sleep(0.1)
+    # Every node stopped by itself (measured: all four within 1.0 s).
+    assert not _nodes_in_domain(domain)
     assert (out / 'bag' / 'metadata.yaml').is_file()
     assert BagReader(str(out / 'bag')).topics
+    assert 'published 600 frames' not in (out / 'logs' / 'sim_node.log').read_text()
 
 
 @pytest.mark.slow

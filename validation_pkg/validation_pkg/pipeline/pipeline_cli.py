@@ -52,8 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=0.0, metavar='S',
                         help="sim time to run in seconds (default: the scenario's duration)")
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
-                        help='output folder, must not hold a bag yet '
-                             '(default: a new folder under runs/)')
+                        help='output folder: new or empty (--force: beside other files; '
+                             'never over a bag) (default: a new folder under runs/)')
     parser.add_argument('--runs-root', type=Path, default=Path('runs'),
                         help='where the default output folders are made (default: ./runs)')
     parser.add_argument('--seed', type=int, default=None,
@@ -84,8 +84,8 @@ def add_run_control_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of how a run is judged and where it writes."""
     parser.add_argument('--min-frames', type=float, default=DEFAULT_MIN_FRAMES, metavar='F',
                         help='fail (exit 1) when fewer than this fraction of the published '
-                             'frames have an estimate and a truth in the score (default '
-                             f'{DEFAULT_MIN_FRAMES})')
+                             'frames have an estimate and a truth in the score (with '
+                             f'--no-score: are in the bag) (default {DEFAULT_MIN_FRAMES})')
     parser.add_argument('--force', action='store_true',
                         help='write into an --out folder that holds other files (never over '
                              'a bag)')
@@ -222,12 +222,16 @@ class Settle:
 
 
 def report_failure(sup: Supervisor, outcome: RunOutcome) -> None:
-    """Say which node failed and why, with its last log lines."""
-    print(f'run_pipeline: {outcome.failure}', file=sys.stderr)
-    if outcome.failed_node and outcome.failed_node in {n.name for n in sup.nodes}:
-        node = sup.node(outcome.failed_node)
+    """Say which node failed and why (its own error line first), with its last log lines."""
+    node = (sup.node(outcome.failed_node)
+            if outcome.failed_node in {n.name for n in sup.nodes} else None)
+    tail = node.tail() if node is not None else []
+    errors = [line.strip() for line in tail if 'error' in line.lower()]
+    cause = f': {errors[-1]}' if errors else ''
+    print(f'run_pipeline: {outcome.failure}{cause}', file=sys.stderr)
+    if node is not None:
         print(f'--- last lines of {node.log_path} ---', file=sys.stderr)
-        for line in node.tail():
+        for line in tail:
             print('  ' + line.rstrip(), file=sys.stderr)
 
 
@@ -281,7 +285,7 @@ def recorded_images(bag_dir: Path) -> int | None:
                if t in topics)
 
 
-def _images_summary(monitor: PipelineMonitor, recorded: int | None,
+def _images_summary(monitor: PipelineMonitor, recorded: int | None, restarted: bool,
                     ) -> dict[str, int | None]:
     """
     Return the camera images published, heard by the recorder and the tracker, and unheard.
@@ -300,14 +304,18 @@ def _images_summary(monitor: PipelineMonitor, recorded: int | None,
 
     done = _node_values(diag, SIM_NODE).get('state') == 'done'
     published = number(SIM_NODE, 'frames_published')
+    # The tracker's count is from its last status (1 Hz), so at least its estimates seen.
     tracker = number('tracker_node', 'received')
+    if tracker is not None:
+        tracker = max(tracker, monitor.progress().estimates)
     exact = published if done else None
     return {
         'published': published, 'published_final': done, 'recorded': recorded,
         'tracker_received': tracker,
         'unheard_by_recorder': None if exact is None or recorded is None
         else max(0, exact - recorded),
-        'unheard_by_tracker': None if exact is None or tracker is None
+        # A restarted tracker counts from 0 again: its missed frames are scored as lost.
+        'unheard_by_tracker': None if exact is None or tracker is None or restarted
         else max(0, exact - tracker)}
 
 
@@ -422,7 +430,8 @@ def finish_run(args: argparse.Namespace, sup: Supervisor, outcome: RunOutcome,
     published = settle.published()
     score = _read_score(out_dir) if score_code == 0 else {}
     frames = _scored_frames(score)
-    images = _images_summary(monitor, recorded_images(bag_dir) if state.finished else None)
+    images = _images_summary(monitor, recorded_images(bag_dir) if state.finished else None,
+                             'tracker_node' in outcome.restarts)
     if score_code is None and outcome.completed and images['published_final']:
         # Not scored (--no-score): the recorded camera images are what made it.
         verdict = frames_verdict(images['recorded'] or 0, images['published'], args.min_frames,
@@ -453,6 +462,7 @@ def finish_run(args: argparse.Namespace, sup: Supervisor, outcome: RunOutcome,
                                       if outcome.signal_number else None),
                            'failed_node': outcome.failed_node, 'failure': outcome.failure,
                            'exit_codes': outcome.exit_codes, 'killed': outcome.killed,
+                           'not_started': outcome.not_started,
                            'restarts': outcome.restarts,
                            'wall_time_s': outcome.wall_time_s},
                'bag': {'path': str(bag_dir), 'finished': state.finished},
