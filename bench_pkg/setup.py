@@ -28,6 +28,7 @@ setup(
             'bench_recorder = bench_pkg.recorder:main',
             'bench_score = bench_pkg.score:main',
             'bench_network = bench_pkg.network:main',
+            'mutation_check = bench_pkg.mutation_check:main',
         ],
     },
 )
