@@ -162,3 +162,57 @@ def test_false_detections_on_hidden_frames_are_split_by_the_trackers_status():
     assert s['estimates_predicted'] == 1
     # Without a status topic the split is unknown, not zero.
     assert detection_scores(_series(vis, [0.0] * 5))['false_detections_hidden_predicted'] is None
+
+
+# Frames 1, 3 and 7 have no status: the tracker never processed them.
+PROCESSED_VIS = [V, V, V, V, V, V, H, V, V, V]
+PROCESSED_ERR = [0.0, None, 0.0, None, None, 12.0, None, None, None, 0.0]
+PROCESSED_STATUS = ['tracked', '', 'tracked', '', 'lost', 'tracked', 'lost', '', 'lost',
+                    'tracked']
+
+
+def test_frames_without_a_status_are_not_processed_and_left_out_of_the_method_scores():
+    d = _series(PROCESSED_VIS, PROCESSED_ERR)
+    d.status = np.asarray(PROCESSED_STATUS)
+    assert d.processed.tolist() == [s != '' for s in PROCESSED_STATUS]
+    s = detection_scores(d)
+    assert s['not_processed'] == 3 and 'never processed' in s['not_processed_note']
+    # Processed visible frames 0, 2, 4, 5, 8, 9: correct 0, 2, 9.
+    assert s['recall_percent'] == pytest.approx(50.0)
+    # Over every visible frame (0-5, 7-9): 3 correct of 9.
+    assert s['recall_end_to_end_percent'] == pytest.approx(100.0 * 3 / 9)
+    # 4 estimates (0, 2, 5, 9), 3 correct.
+    assert s['precision_percent'] == pytest.approx(75.0)
+    assert s['missed_visible'] == 2                # 4 and 8; not 1, 3, 7
+    assert s['wrong_detections_visible'] == 1      # 5, 12 px off
+    # Processed lost frames 4, 5 (then 6 hidden, 8): a run of 2; over every frame 3-5 is 3.
+    assert s['longest_lost_run_frames'] == 2
+    # The frame counts stay over every frame.
+    assert s['frames']['total'] == 10 and s['frames']['visible'] == 9
+    # Misses of the method only: 4 and 8 first, then the 12 px error at 5.
+    assert worst_frames(d, count=10, min_spacing=1) == [4, 8, 5]
+
+
+def test_without_a_status_topic_every_frame_counts_as_processed():
+    s = detection_scores(_series(PROCESSED_VIS, PROCESSED_ERR))
+    assert s['not_processed'] is None
+    assert s['recall_percent'] == pytest.approx(100.0 * 3 / 9)
+    assert s['recall_end_to_end_percent'] == s['recall_percent']
+    assert s['missed_visible'] == 5                # 1, 3, 4, 7, 8
+    assert s['longest_lost_run_frames'] == 3       # 3, 4, 5
+    assert worst_frames(_series(PROCESSED_VIS, PROCESSED_ERR), count=10,
+                        min_spacing=1) == [1, 3, 4, 7, 8, 5]
+
+
+def test_a_frame_not_processed_neither_extends_nor_ends_a_lost_run():
+    d = _series([V] * 5, [None, None, None, None, 0.0])
+    d.status = np.asarray(['lost', '', 'lost', 'lost', 'tracked'])
+    s = detection_scores(d)
+    assert s['longest_lost_run_frames'] == 3 and s['missed_visible'] == 3
+    assert s['not_processed'] == 1 and s['recall_percent'] == pytest.approx(25.0)
+    assert s['recall_end_to_end_percent'] == pytest.approx(20.0)
+    # Every frame processed: the two recalls agree and nothing is left out.
+    d.status = np.asarray(['lost'] * 4 + ['tracked'])
+    s = detection_scores(d)
+    assert s['not_processed'] == 0 and s['longest_lost_run_frames'] == 4
+    assert s['recall_percent'] == s['recall_end_to_end_percent'] == pytest.approx(20.0)

@@ -3,11 +3,16 @@ import json
 import math
 from pathlib import Path
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
+from common_pkg.contract import TRACKER_STATUS_TOPIC
 import numpy as np
 import pytest
+from tracker_pkg.cdr_messages import diagnostic_status_cdr
+from tracker_pkg.estimate_messages import LEVELS, STATUS_KEYS, STATUS_NAME
 from validation_pkg.scoring.evaluate import ScoreOptions
 from validation_pkg.scoring.score import score_bag
-from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
+from validation_pkg.scoring.synthetic import make_series, SyntheticSpec, write_synthetic_bag
 
 FRAMES = 60
 OPTIONS = ScoreOptions(plots=False, show_progress=False)
@@ -78,3 +83,46 @@ def test_frames_the_camera_dropped_are_not_scored_as_misses(tmp_path: Path):
     det = score_bag(tmp_path / 'bag', None, OPTIONS).scores['detection']
     assert det['frames']['total'] == FRAMES - 3 and det['frames']['without_image'] == 3
     assert det['recall_percent'] == 100.0 and det['missed_visible'] == 0
+
+
+def _with_status(plain: Path, out: Path, spec: SyntheticSpec, unprocessed: set[int]) -> Path:
+    """Copy a synthetic bag with a tracker status per frame but the unprocessed ones."""
+    series = make_series(spec)
+    with BagReader(plain) as reader, BagWriter(out) as writer:
+        for name, info in reader.topics.items():
+            writer.add_topic(name, info.msg_type, info.offered_qos_profiles or None)
+        writer.add_topic(TRACKER_STATUS_TOPIC, 'diagnostic_msgs/msg/DiagnosticStatus')
+        for msg in reader.messages():
+            writer.write(msg.topic, msg.data, msg.log_time_ns, msg.publish_time_ns)
+        for i, t in enumerate(series.t_ns.tolist()):
+            if i in unprocessed:
+                continue
+            word = 'lost' if math.isnan(series.est_uv[i, 0]) else 'tracked'
+            values = [str(t), word, '1.0000', '1', ''] + ['nan'] * 13 + ['1', '0']
+            writer.write(TRACKER_STATUS_TOPIC,
+                         diagnostic_status_cdr(LEVELS[word], STATUS_NAME, word, 'PSM1',
+                                               list(zip(STATUS_KEYS, values))), t + 5_000_000,
+                         t + 5_000_000)
+    return out
+
+
+def test_frames_without_a_tracker_status_are_not_processed_not_missed(tmp_path: Path):
+    # No estimate at 10, 11, 30 (never processed: no status) and at 40 (processed, lost).
+    spec = SyntheticSpec(frames=FRAMES, lost_frames=[10, 11, 30, 40],
+                         mask_visible_fraction=[1.0] * FRAMES)
+    write_synthetic_bag(tmp_path / 'plain', spec)
+    bag = _with_status(tmp_path / 'plain', tmp_path / 'bag', spec, {10, 11, 30})
+    det = score_bag(bag, tmp_path / 'out', OPTIONS).scores['detection']
+    assert det['not_processed'] == 3
+    assert det['recall_percent'] == pytest.approx(100.0 * 56 / 57)
+    assert det['recall_end_to_end_percent'] == pytest.approx(100.0 * 56 / 60)
+    assert det['missed_visible'] == 1 and det['longest_lost_run_frames'] == 1
+    assert det['precision_percent'] == 100.0
+    report = (tmp_path / 'out' / 'report.md').read_text()
+    assert '3 camera frames were not processed by the tracker' in report
+    assert 'end to end): 93.33 %' in report
+    # The same recording without the status topic: scored as before, every frame counts.
+    plain = score_bag(tmp_path / 'plain', None, OPTIONS).scores['detection']
+    assert plain['not_processed'] is None and plain['missed_visible'] == 4
+    assert plain['recall_percent'] == plain['recall_end_to_end_percent'] == pytest.approx(
+        100.0 * 56 / 60)

@@ -7,10 +7,15 @@ import sys
 import threading
 import time
 
+from bag_pkg.reader import BagReader
+from bag_pkg.writer import BagWriter
+from common_pkg.contract import TRACKER_STATUS_TOPIC
 import cv2
 import numpy as np
 import pytest
 from sim_pkg.model_files import scenario_names, scenario_path
+from tracker_pkg.cdr_messages import diagnostic_status_cdr
+from tracker_pkg.estimate_messages import LEVELS, STATUS_KEYS, STATUS_NAME
 from tracker_pkg.node_config import load_params_file, node_config_from_values
 from validation_pkg.matrix import matrix_cli
 from validation_pkg.matrix.figure import FAIL_RGB, NEUTRAL_RGB, PASS_RGB, write_matrix_figure
@@ -21,7 +26,7 @@ from validation_pkg.matrix.table import (cell_from_scores, failed_cell, matrix_j
                                          matrix_markdown, METRICS)
 from validation_pkg.scoring.evaluate import ScoreOptions
 from validation_pkg.scoring.score import score_bag
-from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
+from validation_pkg.scoring.synthetic import make_series, SyntheticSpec, write_synthetic_bag
 import yaml
 
 
@@ -96,7 +101,7 @@ def test_the_figure_is_written(tmp_path: Path):
     def pixels(colour):
         return int(np.all(np.abs(rgb - np.round(np.asarray(colour) * 255)) <= 2, axis=2).sum())
 
-    # 13 passing cells (green), the failing RMSE (red), 4 not judged (grey).
+    # 13 passing cells (green), the failing RMSE (red), 6 not judged (grey).
     assert pixels(PASS_RGB) > 10 * pixels(FAIL_RGB) > 0
     assert pixels(NEUTRAL_RGB) > 0
 
@@ -201,3 +206,83 @@ def test_help_runs():
     out = subprocess.run([sys.executable, '-m', 'validation_pkg.matrix.matrix_cli', '--help'],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and '--scenarios' in out.stdout and '--jobs' in out.stdout
+
+
+def test_not_processed_is_its_own_column_reported_not_judged():
+    cell = cell_from_scores('suture', 'fast', 'live', _scores(detection__not_processed=22))
+    assert cell.values['not_processed'] == 22.0 and cell.passed
+    assert cell.verdicts()['not_processed'] is None
+    old = cell_from_scores('suture', 'fast', 'live', _scores())   # no status topic
+    assert math.isnan(old.values['not_processed']) and old.passed
+    md = matrix_markdown([cell, old], {'command': 'run_matrix'})
+    rows = [ln for ln in md.splitlines() if ln.startswith('| ')]
+    assert '| not processed |' in rows[0]
+    assert '| 100.0 | 22 | 0 | 0 | yes |' in rows[1]
+    assert '| 100.0 | n/a | 0 | 0 | yes |' in rows[2]
+    assert "Recall is the method's, over the frames the tracker processed" in md
+    assert 'not_processed' not in matrix_json([cell], {})['targets']
+
+
+def _status_copy(plain: Path, out: Path, spec: SyntheticSpec, unprocessed: set[int]) -> None:
+    """Copy a synthetic bag with a tracker status per frame but the unprocessed ones."""
+    t_ns = make_series(spec).t_ns.tolist()
+    with BagReader(plain) as reader, BagWriter(out) as writer:
+        for name, info in reader.topics.items():
+            writer.add_topic(name, info.msg_type, info.offered_qos_profiles or None)
+        writer.add_topic(TRACKER_STATUS_TOPIC, 'diagnostic_msgs/msg/DiagnosticStatus')
+        for msg in reader.messages():
+            writer.write(msg.topic, msg.data, msg.log_time_ns, msg.publish_time_ns)
+        for i, t in enumerate(t_ns):
+            if i not in unprocessed:
+                values = [str(t), 'tracked', '1.0000', '1', ''] + ['nan'] * 13 + ['1', '0']
+                writer.write(TRACKER_STATUS_TOPIC,
+                             diagnostic_status_cdr(LEVELS['tracked'], STATUS_NAME, 'tracked',
+                                                   'PSM1', list(zip(STATUS_KEYS, values))),
+                             t, t)
+
+
+def test_rescore_scores_the_recordings_again_and_rewrites_the_matrix(tmp_path: Path, capsys):
+    out = tmp_path / 'm'
+    sdir = out / 'runs' / 's'
+    live = SyntheticSpec(frames=40, lost_frames=[5, 6, 7], mask_visible_fraction=[1.0] * 40)
+    write_synthetic_bag(tmp_path / 'plain', live)
+    (sdir / 'live').mkdir(parents=True)
+    _status_copy(tmp_path / 'plain', sdir / 'live' / 'bag', live, {5, 6, 7})
+    # The retracked bag: every estimate 15 px off (recall 0: a strip is written).
+    write_synthetic_bag(sdir / 'retrack_paper', SyntheticSpec(
+        frames=40, pixel_offset_px=(15.0, 0.0), mask_visible_fraction=[1.0] * 40))
+    settings = {'command': 'run_matrix --out m', 'scenarios': ['s'],
+                'methods': ['fast', 'paper'], 'live_method': 'fast', 'duration_s': 1.3,
+                'jobs': 2, 'wall_s': 521.0}
+    (out / 'matrix.json').write_text(json.dumps({'settings': settings, 'cells': [
+        {'scenario': 's', 'method': 'fast', 'wall_s': 40.0},
+        {'scenario': 's', 'method': 'paper', 'wall_s': 9.0}]}))
+    (out / 'strips').mkdir()
+    (out / 'strips' / 's_fast.png').write_bytes(b'old')      # the live cell passes now
+    assert matrix_cli.main(['--rescore', str(out), '--quiet']) == 0
+    assert 'rescored 2 cells' in capsys.readouterr().out
+    data = json.loads((out / 'matrix.json').read_text())
+    fast, paper = data['cells']
+    assert fast['values']['not_processed'] == 3 and fast['values']['recall'] == 100.0
+    assert fast['passed'] and fast['wall_s'] == 40.0
+    assert paper['values']['not_processed'] is None
+    assert {'rmse_px', 'recall'} <= set(paper['failing']) and not paper['passed']
+    assert data['settings']['wall_s'] == 521.0 and data['settings']['jobs'] == 2
+    assert data['settings']['rescore_command'].startswith('run_matrix --rescore')
+    assert not (out / 'strips' / 's_fast.png').exists()
+    assert (out / 'strips' / 's_paper.png').is_file() and (out / 'matrix.png').is_file()
+    assert (sdir / 'score_fast' / 'score.json').is_file()
+    md = (out / 'matrix.md').read_text()
+    assert '521 s of wall time' in md and 'Rescored from its recordings' in md
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--out', 'x'], 'drop --out'),
+    (['--methods', 'fast'], 'drop --methods'),
+    ([], 'no such file'),
+])
+def test_rescore_errors_are_one_line(tmp_path: Path, capsys, argv, words):
+    code = matrix_cli.main(['--rescore', str(tmp_path), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1
+    assert err[0].startswith('run_matrix: error: ') and words in err[0]

@@ -7,6 +7,8 @@ import os
 from pathlib import Path
 import shlex
 import sys
+import time
+from typing import Callable
 
 from common_pkg.cli import run_cli
 from sim_pkg.errors import SimError
@@ -14,7 +16,7 @@ from sim_pkg.model_files import scenario_path
 from validation_pkg.errors import ValidationError
 from validation_pkg.matrix.runner import (check_methods, discover_scenarios, DOMAIN_RANGE,
                                           FULL_DURATION_S, MatrixOptions, MatrixRunner, METHODS,
-                                          QUICK_DURATION_S, quick_scenarios)
+                                          QUICK_DURATION_S, quick_scenarios, rescore_matrix)
 
 PROG = 'run_matrix'
 MAX_JOBS = 8
@@ -48,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
                         help='output folder, must not hold a matrix yet (default: '
                              'runs/matrix_<time>)')
+    parser.add_argument('--rescore', type=Path, default=None, metavar='DIR',
+                        help='score the recordings of an existing matrix folder again (its '
+                             'live and retrack bags; no pipeline runs) and write its '
+                             'matrix.json, matrix.md, matrix.png and strips anew; the '
+                             'scenarios, methods and settings are the folder ones')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     return parser
 
@@ -86,17 +93,37 @@ def _options(args: argparse.Namespace, argv: list[str]) -> MatrixOptions:
                          command=' '.join([PROG] + [shlex.quote(a) for a in argv]))
 
 
+def _rescore(args: argparse.Namespace, argv: list[str],
+             progress: Callable[[str], None]) -> int:
+    given = [flag for flag, value in (('--quick', args.quick), ('--scenarios', args.scenarios),
+                                      ('--duration', args.duration), ('--out', args.out),
+                                      ('--methods', args.methods != ','.join(METHODS)))
+             if value not in (None, False)]
+    if given:
+        raise ValidationError(f'--rescore takes the settings of its folder: drop '
+                              f'{", ".join(given)}')
+    command = ' '.join([PROG] + [shlex.quote(a) for a in argv])
+    started = time.monotonic()
+    cells = rescore_matrix(args.rescore, command, progress)
+    passed = sum(c.passed for c in cells)
+    print(f'run_matrix: rescored {len(cells)} cells in {time.monotonic() - started:.0f} s, '
+          f'{passed} meet every target; {args.rescore / "matrix.md"}, '
+          f'{args.rescore / "matrix.png"}')
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of run_matrix."""
     argv = list(sys.argv[1:] if argv is None else argv)
 
     def run(args: argparse.Namespace) -> int:
-        options = _options(args, argv)
-
         def progress(line: str) -> None:
             if not args.quiet:
                 print(line, file=sys.stderr, flush=True)
 
+        if args.rescore is not None:
+            return _rescore(args, argv, progress)
+        options = _options(args, argv)
         progress(f'run_matrix: {len(options.scenarios)} scenarios x {len(options.methods)} '
                  f'methods, {options.duration_s:g} s each, {options.jobs} job(s) -> '
                  f'{options.out_dir}')

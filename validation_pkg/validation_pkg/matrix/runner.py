@@ -7,12 +7,17 @@ range as the live tracker), score every bag, and for each cell that misses a tar
 of its worst frames. Pipelines run as child processes, each in a ROS domain of its own, up
 to `jobs` at a time; Ctrl-C stops them with SIGINT (they stop their nodes and keep their
 bags) and the matrix of the cells finished so far is still written.
+
+`rescore_matrix` scores an existing matrix folder's recordings again (the live bags and the
+retrack bags, no pipeline run) and writes its matrix and strips anew: for a change in the
+scoring, in seconds per cell instead of a pipeline run per scenario.
 """
 from __future__ import annotations
 
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from datetime import datetime
+import json
 import os
 from pathlib import Path
 import shutil
@@ -181,8 +186,11 @@ class MatrixRunner:
     """Runs the matrix; `progress` gets one line per step."""
 
     def __init__(self, options: MatrixOptions,
-                 progress: Callable[[str], None] = lambda line: None) -> None:
+                 progress: Callable[[str], None] = lambda line: None,
+                 previous: dict[str, Any] | None = None) -> None:
         self.options = options
+        # A rescore: the matrix.json content of the run whose recordings are scored again.
+        self.previous = previous
         self.progress = progress
         self.children = Children()
         self.cells: dict[tuple[str, str], Cell] = {}
@@ -226,7 +234,8 @@ class MatrixRunner:
         verdict = 'pass' if cell.passed else 'FAIL ' + ','.join(cell.failing())
         self._say(f'{cell.scenario} / {cell.method}: R^2 {v["r2_x"]:.2f} {v["r2_y"]:.2f} '
                   f'{v["r2_angle"]:.2f}, RMSE {v["rmse_px"]:.2f} px, recall '
-                  f'{v["recall"]:.1f} %, false hidden {v["false_hidden"]:.0f}, flips '
+                  f'{v["recall"]:.1f} %, not processed {v["not_processed"]:.0f}, false '
+                  f'hidden {v["false_hidden"]:.0f}, flips '
                   f'{v["flips"]:.0f}: {verdict} ({cell.wall_s:.0f} s)')
 
     def run_scenario(self, scenario: str) -> list[Cell]:
@@ -288,6 +297,46 @@ class MatrixRunner:
             cells.append(cell)
         return cells
 
+    def rescore_scenario(self, scenario: str) -> list[Cell]:
+        """Score one scenario's live and retrack bags again; no pipeline runs."""
+        opts = self.options
+        label = scenario_label(scenario)
+        sdir = opts.out_dir / 'runs' / label
+        live = live_method(opts.methods)
+        before = {(c['scenario'], c['method']): c
+                  for c in (self.previous or {}).get('cells', [])}
+        cells: list[Cell] = []
+        for method in opts.methods:
+            source = 'live' if method == live else 'retrack'
+            bag = sdir / 'live' / 'bag' if method == live else sdir / f'retrack_{method}'
+            old = before.get((label, method), {})
+            # The pipeline's wall time, not the rescore's: the cell's cost is the run's.
+            wall_s = float(old.get('wall_s') or 0.0)
+            started = time.monotonic()
+            if not (bag / 'metadata.yaml').is_file():
+                why = old.get('error') or f'no recording at {bag}'
+                cell = failed_cell(label, method, source, why, str(sdir), wall_s)
+            else:
+                self._say(f'{label}: scoring {bag}')
+                cell = self._score(label, method, source, bag, sdir / f'score_{method}',
+                                   sdir / 'live' / 'bag', started)
+                cell.wall_s = wall_s
+            self._report(cell)
+            cells.append(cell)
+        return cells
+
+    def rescore(self) -> list[Cell]:
+        """Score every scenario's recordings again; return the cells in table order."""
+        strips = self.options.out_dir / 'strips'
+        # The strips of the last scoring: a cell that passes now must not keep its old one.
+        for old in strips.glob('*.png') if strips.is_dir() else ():
+            old.unlink()
+        results: dict[str, list[Cell]] = {}
+        for scenario in self.options.scenarios:
+            results[scenario] = self.rescore_scenario(scenario)
+            self._say(f'{len(results)}/{len(self.options.scenarios)} scenarios rescored')
+        return self._write(results, figure=True)
+
     def run(self) -> list[Cell]:
         """Run every scenario (up to jobs at a time); return the cells in table order."""
         opts = self.options
@@ -334,6 +383,11 @@ class MatrixRunner:
     def settings(self) -> dict[str, Any]:
         """Return what the matrix ran, for matrix.json and matrix.md."""
         o = self.options
+        if self.previous is not None:
+            # A rescore keeps what the pipelines ran and their wall time.
+            return {**self.previous['settings'], 'rescore_command': o.command,
+                    'rescored': datetime.now().isoformat(timespec='seconds'),
+                    'rescore_wall_s': round(time.monotonic() - self._t0, 1)}
         return {'command': o.command, 'scenarios': list(o.scenarios),
                 'methods': list(o.methods), 'live_method': live_method(o.methods),
                 'duration_s': o.duration_s, 'jobs': o.jobs,
@@ -352,3 +406,41 @@ def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
         raise ValidationError(f'--methods: {", ".join(bad) or "none given"}: expected a '
                               f'comma-separated list of {", ".join(METHODS)}')
     return tuple(dict.fromkeys(methods))
+
+
+def read_matrix(out_dir: Path) -> dict[str, Any]:
+    """
+    Return the content of a matrix folder's matrix.json, checked for what a rescore needs.
+
+    :raises ValidationError: no matrix.json, or one without its settings.
+    """
+    path = out_dir / 'matrix.json'
+    try:
+        content = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValidationError(f'{path}: no such file (not a run_matrix output)') from None
+    except (OSError, ValueError) as err:
+        raise ValidationError(f'{path}: cannot read it: {err}') from None
+    settings = content.get('settings') if isinstance(content, dict) else None
+    needed = ('scenarios', 'methods', 'duration_s', 'jobs', 'command')
+    if not isinstance(settings, dict) or any(k not in settings for k in needed):
+        raise ValidationError(f'{path}: no settings with {", ".join(needed)}')
+    return content
+
+
+def rescore_matrix(out_dir: Path, command: str,
+                   progress: Callable[[str], None] = lambda line: None) -> list[Cell]:
+    """
+    Score a matrix folder's recordings again and write its matrix and strips anew.
+
+    :raises ValidationError: the folder holds no matrix.json.
+    """
+    previous = read_matrix(out_dir)
+    s = previous['settings']
+    progress(f'run_matrix: rescoring {out_dir}: {len(s["scenarios"])} scenarios x '
+             f'{len(s["methods"])} methods')
+    options = MatrixOptions(scenarios=tuple(s['scenarios']),
+                            methods=check_methods(s['methods']),
+                            duration_s=float(s['duration_s']), out_dir=out_dir,
+                            jobs=int(s['jobs']), command=command)
+    return MatrixRunner(options, progress, previous).rescore()

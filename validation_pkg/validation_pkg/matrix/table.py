@@ -42,6 +42,8 @@ METRICS: tuple[Metric, ...] = (
     Metric('rmse_deg', 'RMSE (deg)', '.2f', '', None),
     Metric('precision', 'precision (%)', '.1f', '', None),
     Metric('recall', 'recall (%)', '.1f', '>= 99', _at_least(99.0)),
+    # Frames the tracker never processed (the machine's load, not the method): reported only.
+    Metric('not_processed', 'not processed', 'd', '', None),
     Metric('false_hidden', 'false det. hidden', 'd', '0', _at_most(0)),
     Metric('flips', 'flips', 'd', '0', _at_most(0)),
 )
@@ -95,6 +97,7 @@ def cell_from_scores(scenario: str, method: str, source: str, scores: dict[str, 
               'rmse_px': rmse['position_px'], 'rmse_deg': rmse['angle_deg'],
               'precision': det.get('precision_percent', math.nan),
               'recall': det.get('recall_percent', math.nan),
+              'not_processed': det.get('not_processed', math.nan),
               'false_hidden': det.get('false_detections_hidden', math.nan),
               'flips': det.get('flips', math.nan)}
     values = {k: (math.nan if v is None else float(v)) for k, v in values.items()}
@@ -147,10 +150,15 @@ def matrix_markdown(cells: Sequence[Cell], settings: dict[str, Any]) -> str:
              f'with the {settings.get("live_method", "fast")} method, '
              'the other method by retrack_bag on the same recording; '
              f'{settings.get("jobs", 1)} pipeline(s) at a time, '
-             f'{settings.get("wall_s", 0):.0f} s of wall time in all.', '',
+             f'{settings.get("wall_s", 0):.0f} s of wall time in all.'
+             + (f' Rescored from its recordings by `{settings["rescore_command"]}`.'
+                if settings.get('rescore_command') else ''), '',
              'Targets: ' + '; '.join(f'{m.label} {m.target}'
                                      for m in METRICS if m.passes is not None)
-             + '. A failing value is in bold.',
+             + ". A failing value is in bold. Recall is the method's, over the frames the "
+             'tracker processed; not processed counts the camera frames it never got to (image '
+             'lost in transport or dropped from its frame queue under load: the machine, not '
+             'the method), reported, not judged (n/a: no status topic in the recording).',
              '', '| ' + ' | '.join(header) + ' |', '|' + '|'.join('---' for _ in header) + '|']
     for c in cells:
         verdicts = c.verdicts()

@@ -16,12 +16,19 @@ frame the camera dropped is only counted, `frames.without_image`). Each frame is
 
 With the tracker's status topic, each estimate is also known as measured ('tracked') or
 coasted by its filter ('predicted'): the false detections on hidden frames are split by it.
+The status topic also says which frames the tracker processed (one status per processed frame,
+lost ones too): a frame without one never reached the method (its image was lost in transport
+or dropped from the tracker's frame queue under load) and is counted as `not_processed`, left
+out of recall's and precision's denominators, of the misses and of the lost runs;
+`recall_end_to_end_percent` keeps the recall over every frame. Without a status topic every
+frame counts as processed (`not_processed` is None, both recalls are the same).
 From these: precision (correct estimates / estimates), recall (correct estimates on visible
 frames / visible frames), false detections on hidden frames, wrong detections and misses on
 visible frames, the longest run of lost frames (consecutive visible frames without a correct
-estimate), the frames to re-acquire the band after it returns (from the first visible frame
-after a hidden one to the first correct estimate), the accuracy (R^2, RMSE) of the estimates
-on visible, partial and hidden frames apart, and 180-degree flips (circular angle error over
+estimate; a frame not processed neither extends nor ends a run), the frames to re-acquire the
+band after it returns (from the first visible frame after a hidden one to the first correct
+estimate, in camera frames, processed or not), the accuracy (R^2, RMSE) of the estimates on
+visible, partial and hidden frames apart, and 180-degree flips (circular angle error over
 `flip_deg`, 90 degrees).
 """
 from __future__ import annotations
@@ -67,11 +74,18 @@ class FrameDetections:
     truth_angle_deg: NDArray[np.float64]
     est_angle_deg: NDArray[np.float64]
     source: str                           # SOURCE_MASK or SOURCE_PROJECTION
-    # The tracker's own word per frame ('tracked', 'predicted', 'lost'; '' unknown); None
-    # when the recording has no status topic.
+    # The tracker's own word per frame ('tracked', 'predicted', 'lost'; '' no status at the
+    # frame's stamp: not processed); None when the recording has no status topic.
     status: NDArray[np.str_] | None = None
     # Truth frames left out because the camera published no image for them (dropped).
     frames_without_image: int = 0
+
+    @property
+    def processed(self) -> NDArray[np.bool_]:
+        """Return per frame whether the tracker processed it (all True without a status)."""
+        if self.status is None:
+            return np.ones(self.visibility.shape, dtype=bool)
+        return self.status != ''
 
 
 def visibility_from_counts(visible_px: ArrayLike, occluded_px: ArrayLike,
@@ -144,6 +158,12 @@ def frame_detections(t_ns: ArrayLike, visibility: ArrayLike, truth_uv: ArrayLike
         status=None if status is None else np.asarray(status, dtype=np.str_))
 
 
+NOT_PROCESSED_NOTE = ('camera frames without a tracker status at their stamp: the tracker '
+                      'never processed them (image lost in transport or dropped from its '
+                      'frame queue under load); left out of recall, precision, misses and '
+                      'lost runs, kept in recall_end_to_end_percent')
+
+
 def longest_run(flags: ArrayLike) -> int:
     """Return the length of the longest run of True."""
     f = np.concatenate([[False], np.asarray(flags, dtype=bool), [False]])
@@ -212,9 +232,14 @@ def detection_scores(d: FrameDetections, frame_period_s: float | None = None,
 
     :param frame_period_s: the camera's frame period, to state re-acquisition in seconds too.
     """
-    visible, partial, hidden = (d.visibility == VISIBLE, d.visibility == PARTIAL,
-                                d.visibility == HIDDEN)
+    processed = d.processed
+    # The method's scores are over the frames it processed; an estimate on a frame without a
+    # status (none expected) still counts, so that no estimate is hidden from precision.
     present = d.present
+    counted = processed | present
+    visible_all = d.visibility == VISIBLE
+    visible, partial, hidden = (visible_all & counted, (d.visibility == PARTIAL) & counted,
+                                (d.visibility == HIDDEN) & counted)
     correct = d.correct
     wrong = present & ~correct
     lost = visible & ~correct
@@ -239,18 +264,24 @@ def detection_scores(d: FrameDetections, frame_period_s: float | None = None,
     return {
         'visibility_source': d.source,
         'thresholds': asdict(thresholds),
-        'frames': {'total': int(d.visibility.size), 'visible': int(visible.sum()),
-                   'partial': int(partial.sum()), 'hidden': int(hidden.sum()),
+        'frames': {'total': int(d.visibility.size), 'visible': int(visible_all.sum()),
+                   'partial': int((d.visibility == PARTIAL).sum()),
+                   'hidden': int((d.visibility == HIDDEN).sum()),
                    'with_estimate': int(present.sum()), 'correct': int(correct.sum()),
                    'without_image': int(d.frames_without_image)},
+        'not_processed': None if d.status is None else int((~counted).sum()),
+        'not_processed_note': NOT_PROCESSED_NOTE,
         'precision_percent': _ratio(int(correct.sum()), int(present.sum())),
         'recall_percent': _ratio(int((correct & visible).sum()), int(visible.sum())),
+        'recall_end_to_end_percent': _ratio(int((correct & visible_all).sum()),
+                                            int(visible_all.sum())),
         'false_detections_hidden': int((present & hidden).sum()),
         **by_status,
         'wrong_detections_visible': int((wrong & visible).sum()),
         'wrong_detections_partial': int((wrong & partial).sum()),
         'missed_visible': int((visible & ~present).sum()),
-        'longest_lost_run_frames': longest_run(lost),
+        # Over the processed frames only: a frame not processed neither extends nor ends it.
+        'longest_lost_run_frames': longest_run(lost[counted]),
         'reacquisition': reacq,
         'flips': int(flips.sum()),
         'flips_visible': int((flips & visible).sum()),
@@ -273,7 +304,8 @@ def worst_frames(d: FrameDetections, count: int = 6, min_spacing: int = 5,
                       np.nan_to_num(d.angle_error_deg / thresholds.flip_deg, nan=0.0))
     bad = np.where(d.visibility == HIDDEN, 0.0, bad)
     bad[d.present & (d.visibility == HIDDEN)] = 1000.0
-    bad[~d.present & (d.visibility == VISIBLE)] = 1000.0
+    # A frame the tracker never processed is no miss of the method.
+    bad[~d.present & (d.visibility == VISIBLE) & d.processed] = 1000.0
     picked: list[int] = []
     for i in np.argsort(-bad, kind='stable'):
         if bad[i] <= 0.0 or len(picked) >= count:

@@ -169,6 +169,11 @@ def detection_section(det: dict[str, Any] | None) -> list[str]:
           str(det['missed_visible']), str(det['longest_lost_run_frames']),
           'n/a' if r['frames_max'] is None else str(r['frames_max']), str(r['never']),
           str(det['flips'])]])
+    if det.get('not_processed') is not None:
+        lines += ['', f'{det["not_processed"]} camera frames were not processed by the tracker '
+                  '(no status at their stamp: lost in transport or dropped from its queue); '
+                  'they are left out of precision, recall, misses and lost runs. Recall over '
+                  f'every frame (end to end): {_num(det["recall_end_to_end_percent"])} %.']
     if det.get('false_detections_hidden_predicted') is not None:
         lines += ['', f'Of the false detections on hidden frames, '
                   f'{det["false_detections_hidden_predicted"]} were flagged predicted by the '
