@@ -188,8 +188,8 @@ def run_benchmark(frames: int = 300, width: int = 640, height: int = 480,
         results['db3_MB'] = write_db3_copy(bag, base / 'bag_db3') / 1e6
         for label, topics in (('small', list(SMALL_TOPICS)), ('all', None)):
             seconds, count, _ = read_timed(base / 'bag_db3', topics)
-            require(count == results[f'read_{label}_messages'],
-                    f'the .db3 copy gave {count} messages, not {results[f"read_{label}_messages"]}')
+            expected = results[f'read_{label}_messages']
+            require(count == expected, f'the .db3 copy gave {count} messages, not {expected}')
             results[f'read_db3_{label}_s'] = seconds
         return results
     finally:

@@ -24,8 +24,8 @@ def _frames(scenario, n=3, **kwargs):
 
 
 @pytest.mark.parametrize('name', ['suture', 'circle', 'figure8', 'random_smooth'])
-def test_scenarios_without_the_keys_render_as_the_model_without_the_new_elements(tmp_path,
-                                                                                name):
+def test_scenarios_without_the_keys_render_as_the_model_without_the_new_elements(
+        tmp_path, name):
     legacy = tmp_path / 'legacy.xml'
     legacy.write_text(generate_mjcf(scene_objects=False))
     sc = replace(load_scenario(name), duration_s=0.2)
