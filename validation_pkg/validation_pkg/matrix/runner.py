@@ -375,9 +375,10 @@ class MatrixRunner:
             # matplotlib only for the figure: importing it with the runner made
             # 'run_matrix --help' take about a second instead of a fraction of one.
             from validation_pkg.matrix.figure import write_matrix_figure
+            rescored = ' (rescored)' if settings.get('rescore_command') else ''
             write_matrix_figure(out / 'matrix.png', cells,
-                                f'{settings["command"]}: {settings["duration_s"]:g} s per '
-                                'scenario; green meets the target, red misses it')
+                                f'{settings["command"]}{rescored}: {settings["duration_s"]:g} s'
+                                ' per scenario; green meets the target, red misses it')
         return cells
 
     def settings(self) -> dict[str, Any]:
