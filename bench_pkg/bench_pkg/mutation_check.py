@@ -63,10 +63,11 @@ MUTANTS: tuple[Mutant, ...] = (
            "centroid = (m['m10'] / m['m00'], m['m01'] / m['m00'])",
            "centroid = (m['m10'] / m['m00'] + 1.0, m['m01'] / m['m00'])",
            TRACKER_TESTS, 'the contour centroid of the paper method 1 px to the right'),
-    Mutant('centroid_off_by_one_fast', 'tracker_pkg/tracker_pkg/core/tracker.py',
-           'centroid = (float(band_px[:, 0].mean()), float(band_px[:, 1].mean()))',
-           'centroid = (float(band_px[:, 0].mean()), float(band_px[:, 1].mean()) + 1.0)',
-           TRACKER_TESTS, "the band's pixel centroid of the fast method 1 px down"),
+    # The fast method's centre is the band model's (its pixel centroid in tracker.py only
+    # seeds the shaft search, which a pixel does not move): the bug goes into the model.
+    Mutant('centre_off_by_one_fast', 'tracker_pkg/tracker_pkg/core/band_model.py',
+           'cy = float(mean[1] + center_s * uy)', 'cy = float(mean[1] + center_s * uy + 1.0)',
+           TRACKER_TESTS, "the band model's centre of the fast method 1 px down"),
     Mutant('angle_sign', 'tracker_pkg/tracker_pkg/core/image_geometry.py',
            'angle = math.degrees(math.atan2(-dx, dy))',
            'angle = math.degrees(math.atan2(dx, dy))',
