@@ -34,11 +34,15 @@ def test_default_method_meets_the_accuracy_targets(sim_sweep):
     print(f'fast: centre median {np.median(centre):.2f} px p90 {np.percentile(centre, 90):.2f}; '
           f'angle median {np.median(angle):.3f} deg max {angle.max():.2f}; '
           f'position median {np.median(position_mm):.1f} mm')
+    # Thresholds: 2x what the method measures on these 48 frames (measured: centre median
+    # 0.41 px, p90 1.19 px; angle median 0.135 deg, max 0.37 deg; position median 2.0 mm).
+    # A 1 px bias of the centroid fails the centre median.
     assert lost == 0
-    assert np.median(centre) <= 2.0
-    assert np.median(angle) <= 1.0
-    assert angle.max() < 90.0   # never pointing to the wrong end
-    assert np.median(position_mm) < 5.0
+    assert np.median(centre) <= 0.8
+    assert np.percentile(centre, 90) <= 2.4
+    assert np.median(angle) <= 0.27
+    assert angle.max() < 0.75
+    assert np.median(position_mm) < 4.0
 
 
 def test_paper_method_finds_the_band_and_is_beaten_by_fast(sim_sweep):
@@ -46,8 +50,11 @@ def test_paper_method_finds_the_band_and_is_beaten_by_fast(sim_sweep):
     fast_centre, fast_angle, _, _, _ = _errors(sim_sweep, TrackerConfig())
     print(f'paper: centre median {np.median(centre):.2f} px; angle median '
           f'{np.median(angle):.2f} deg')
+    # Measured: paper centre median 9.99 px (the VM centroid sits off the band's centre),
+    # angle median 1.14 deg; thresholds 2x.
     assert lost == 0
-    assert np.median(angle) <= 5.0
+    assert np.median(centre) <= 20.0
+    assert np.median(angle) <= 2.3
     assert np.median(fast_centre) < np.median(centre)
     assert np.median(fast_angle) < np.median(angle)
 
@@ -56,16 +63,23 @@ def test_cap_model_and_shaft_axis_are_what_make_fast_accurate(sim_sweep):
     plain, _, _, _, _ = _errors(sim_sweep, TrackerConfig(centre_model='centroid'))
     band_only = _errors(sim_sweep, TrackerConfig(axis_source='band'))[1]
     modelled, shaft, _, _, _ = _errors(sim_sweep, TrackerConfig())
-    assert np.median(modelled) < 0.5 * np.median(plain)
-    assert np.median(shaft) < np.median(band_only)
+    # Measured: centre median 0.41 px with the cap model against 9.67 px without (ratio
+    # 0.042); angle median 0.135 deg with the shaft axis against 1.59 deg from the band alone
+    # (ratio 0.085); thresholds about 2.4x the ratios.
+    assert np.median(modelled) < 0.1 * np.median(plain)
+    assert np.median(shaft) < 0.2 * np.median(band_only)
 
 
 def test_smooth_sequence_tracked_in_the_roi_without_flips(sim_sequence):
     centre, angle, _, lost, roi = _errors(sim_sequence, TrackerConfig(), reset=False)
+    # Measured: every frame but the first in the ROI; centre median 0.34 px, max 1.29 px;
+    # angle max 0.39 deg; thresholds 2x (the ROI count is exact: the frames are rendered
+    # deterministically).
     assert lost == 0
-    assert roi >= len(sim_sequence) - 2
-    assert angle.max() < 5.0
-    assert np.median(centre) <= 2.0
+    assert roi == len(sim_sequence) - 1
+    assert angle.max() < 0.8
+    assert np.median(centre) <= 0.7
+    assert centre.max() < 2.6
 
 
 def test_band_of_the_shaft_colour_is_lost():
@@ -86,6 +100,12 @@ def test_every_supported_encoding_gives_the_same_result_on_sim_frames(sim_sweep)
             r = Tracker(TrackerConfig(), f.k).track(rgb)
             answers.add((r.centroid_px, r.angle_deg, r.xyz_m))
         assert len(answers) == 1
+
+
+# Measured per lighting scale on the 20 rendered frames: centre median (px), angle median
+# (deg), frames with an angle error over 1 deg. Washed out (1.5), 7 of the 20 frames are off
+# by more than 1 deg (p90 36.9 deg, max 52.5 deg): a known weakness, held where it is.
+LIGHTING_MEASURED = {0.4: (0.95, 0.116, 0), 1.5: (0.65, 0.070, 7)}
 
 
 @pytest.mark.parametrize('scale', [0.4, 1.5])
@@ -112,5 +132,9 @@ def test_dim_and_washed_out_lighting(scale):
             centre.append(float(np.hypot(*(np.array(r.centroid_px) - uv))))
             angle.append(abs(float(ig.angle_difference_deg(
                 r.angle_deg, ig.axis_image_angle_deg(sim.K, t[:3, 3], t[:3, 0])))))
-    assert np.median(centre) <= 2.0 and np.median(angle) <= 1.0
-    assert max(angle) < 90.0
+    centre_px, angle_deg, off_frames = LIGHTING_MEASURED[scale]
+    # Thresholds: 2x the measured medians; at most 2 frames more than measured off by 1 deg.
+    assert len(angle) == 20
+    assert np.median(centre) <= 2.0 * centre_px
+    assert np.median(angle) <= 2.0 * angle_deg
+    assert sum(a > 1.0 for a in angle) <= off_frames + 2
