@@ -7,6 +7,9 @@ import sys
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
 from geometry_msgs.msg import PoseStamped
+from mcap.exceptions import EndOfFile
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -196,21 +199,75 @@ def test_camera_info_k_from_cdr_matches_rclpy(model, d):
         camera_info_k_from_cdr(b'\x07\x07' + data[2:])
 
 
-def test_truncated_recording_is_retracked_up_to_the_damage(recording, tmp_path):
-    path, _ = recording
-    cut = tmp_path / 'cut'
-    shutil.copytree(path, cut)
-    mcap = next(cut.glob('*.mcap'))
+def _cut_copy(source, dest, chunk_size_bytes=None):
+    """Copy a recording (re-chunked when asked) and cut its file at two thirds."""
+    if chunk_size_bytes is None:
+        shutil.copytree(source, dest)
+    else:
+        with BagReader(source) as reader, BagWriter(dest, chunk_size_bytes=chunk_size_bytes) \
+                as writer:
+            for name, info in reader.topics.items():
+                writer.add_topic(name, info.msg_type, info.offered_qos_profiles)
+            for m in reader.messages():
+                writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+    mcap = next(dest.glob('*.mcap'))
     data = mcap.read_bytes()
     mcap.write_bytes(data[:len(data) * 2 // 3])
-    proc = subprocess.run([EXE, str(cut), str(tmp_path / 'out'), '--no-progress'],
-                          capture_output=True, text=True, timeout=60, env=os.environ.copy())
-    if proc.returncode == 0:
-        assert 'warning' in proc.stderr and 'estimates' in proc.stdout
-        assert 0 < len(_poses(tmp_path / 'out')) < 30
-    else:
-        lines = proc.stderr.strip().splitlines()
-        assert proc.returncode == 1 and len(lines) == 1 and 'Traceback' not in proc.stderr
+    return mcap
+
+
+def _image_stamps_before_the_cut(mcap):
+    """Return the stamps of the images the mcap library reads before the cut, in order."""
+    topic_of, stamps = {}, []
+    with open(mcap, 'rb') as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Channel):
+                    topic_of[record.id] = record.topic
+                elif isinstance(record, Message) and \
+                        topic_of.get(record.channel_id) == '/ECM/camera/image_raw':
+                    msg = deserialize_message(record.data, Image)
+                    if msg.encoding == 'rgb8':
+                        stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+        except EndOfFile:
+            pass    # the cut
+    return stamps
+
+
+def _retrack(cut, out):
+    return subprocess.run([EXE, str(cut), str(out), '--no-progress'], capture_output=True,
+                          text=True, timeout=60, env=os.environ.copy())
+
+
+def test_truncated_recording_is_retracked_up_to_the_damage(recording, tmp_path):
+    # Chunks of 3000 bytes: camera info, truth and joints in chunks between the images, so the
+    # part before the cut holds frames with their camera info (19 images here).
+    path, _ = recording
+    mcap = _cut_copy(path, tmp_path / 'cut', chunk_size_bytes=3000)
+    expected = _image_stamps_before_the_cut(mcap)
+    assert 0 < len(expected) < 30
+    proc = _retrack(tmp_path / 'cut', tmp_path / 'out')
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('retrack_bag: warning: ') \
+        and 'file truncated' in lines[0], proc.stderr
+    assert f'{len(expected)} images, {len(expected)} estimates' in proc.stdout
+    got = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec
+           for p in _poses(tmp_path / 'out')]
+    assert got == expected
+
+
+def test_truncated_recording_without_its_camera_info_is_one_line(recording, tmp_path):
+    # The default 4 MiB chunks: the small topics' only chunk comes after the images, so a cut
+    # at two thirds keeps images but no camera info; the pinhole projection cannot run.
+    path, _ = recording
+    mcap = _cut_copy(path, tmp_path / 'cut')
+    assert _image_stamps_before_the_cut(mcap)
+    proc = _retrack(tmp_path / 'cut', tmp_path / 'out')
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith('retrack_bag: error: ') and 'file truncated' in lines[0]
+    assert 'no valid camera info' in lines[0]
 
 
 def test_empty_bag_is_a_clear_error(tmp_path):
