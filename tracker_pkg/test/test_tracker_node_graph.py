@@ -25,6 +25,10 @@ from tracker_pkg.tracker_node import TrackerNode
 
 pytestmark = pytest.mark.ros
 K = [500.0, 0.0, 319.5, 0.0, 500.0, 239.5, 0.0, 0.0, 1.0]
+# Share of the fuzz's bad frames that reach the node: the sensor-data subscription keeps the
+# last 5 of a burst of 21 that the executor has not taken yet (5/21 = 0.24); measured 0.26-0.29
+# (278-306 of 1050) over three runs.
+MIN_FUZZ_RECEIVED = 0.2
 
 
 class Graph:
@@ -167,19 +171,34 @@ def test_fuzz_malformed_images_between_good_ones(graph):
     rng = np.random.default_rng(1234)
     good = [render_scene(SyntheticScene(center_px=(300.0 + i, 240.0), angle_deg=float(i)))
             for i in range(20)]
+    n = graph.node
     sent_bad = 0
+
+    def drained() -> bool:
+        # Every frame received so far was handled: refused, replaced in the queue, or tracked.
+        return (len(n._queue) == 0 and n._queue.put_count
+                == n.bad_images + n.dropped + n.processed + n.no_camera_info)
+
     for i in range(50):
+        received = n._queue.put_count
         for _ in range(21):
             graph.image_pub.publish(_malformed(rng))
             sent_bad += 1
-        # Let the burst drain before the good frame, so the good one is never replaced.
-        graph.wait(lambda: graph.node.bad_images + graph.node.dropped >= 0, 0.0)
-        time.sleep(0.002)
+        # Let the burst drain before the good frame: some of it has arrived and all that
+        # arrived was handled (best effort may lose the rest; it then never arrives).
+        assert graph.wait(lambda: n._queue.put_count > received and drained()), (
+            f'burst {i} not drained', n.diagnostics_values())
         graph.send(good[i % len(good)], 10_000 + i)
         assert graph.wait(lambda: len(graph.poses) == i + 1), f'good frame {i} not tracked'
-    assert sent_bad >= 1000
+    assert graph.wait(drained)
+    assert sent_bad == 1050
     assert [_stamp_ns(p) for p in graph.poses] == [10_000 + i for i in range(50)]
-    assert graph.node.bad_images > 0 and graph.node._worker.is_alive()
+    # Every good frame tracked; every other frame received was refused or replaced.
+    assert n.processed == 50 and n.lost == 0 and n.no_camera_info == 0
+    received_bad = n._queue.put_count - 50
+    assert n.bad_images + n.dropped == received_bad
+    assert received_bad >= MIN_FUZZ_RECEIVED * sent_bad, n.diagnostics_values()
+    assert n._worker.is_alive()
 
 
 def test_bad_images_then_good_one_is_tracked(graph):
@@ -307,7 +326,9 @@ def test_node_process_stops_cleanly_on_a_signal(sig):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode in (0, -signal.SIGTERM), err
+    # rclpy's handlers take SIGINT and SIGTERM alike: a clean shutdown, exit 0 (a node killed
+    # by an unhandled signal would return -SIGTERM).
+    assert proc.returncode == 0, (proc.returncode, err)
     assert 'Traceback' not in err
 
 
