@@ -13,22 +13,34 @@ from validation_pkg.pipeline.monitor import Progress
 from validation_pkg.pipeline.pipeline_cli import published_frames, Settle
 from validation_pkg.pipeline.supervisor import format_param_value, Supervisor
 
-# A stand-in node: prints, then runs until SIGINT (exit 0) or for `run_s` seconds (exit code).
+# A stand-in node: prints, then runs until SIGINT (exit 0), for `run_s` seconds or until the
+# file `until` exists (exit code). With `events`, it appends '<name> <event> <monotonic s>'
+# lines there (CLOCK_MONOTONIC is one clock for every process): orders without a wall-clock
+# race.
 STANDIN = textwrap.dedent("""
-    import signal, sys, time
+    import os, signal, sys, time
     run_s, code, ignore_int = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3] == '1'
+    name, events, until = sys.argv[4], sys.argv[5], sys.argv[6]
+    def note(event):
+        if events:
+            with open(events, 'a') as f:
+                f.write(f'{name} {event} {time.monotonic():.6f}\\n')
     stopped = []
     def on_int(*_):
+        note('sigint')
         if ignore_int:
             print('ignoring SIGINT', flush=True)
             return
         stopped.append(1)
     signal.signal(signal.SIGINT, on_int)
+    note('started')
     print('started', flush=True)
     t0 = time.monotonic()
-    while not stopped and (run_s < 0 or time.monotonic() - t0 < run_s):
+    while not stopped and (run_s < 0 or time.monotonic() - t0 < run_s) and not (
+            until and os.path.exists(until)):
         time.sleep(0.01)
     print('stopping', flush=True)
+    note('exit')
     sys.exit(0 if stopped else code)
 """)
 
@@ -37,10 +49,21 @@ def _spec(name, drives=False, last=False):
     return NodeSpec(name, 'pkg', name, (), {}, drives_the_run=drives, stop_last=last)
 
 
-def _cmd(tmp_path: Path, run_s: float, code: int = 0, ignore_int: bool = False) -> list[str]:
+def _cmd(tmp_path: Path, run_s: float, code: int = 0, ignore_int: bool = False,
+         name: str = '', events: Path | None = None, until: Path | None = None) -> list[str]:
     script = tmp_path / 'standin.py'
     script.write_text(STANDIN)
-    return [sys.executable, str(script), str(run_s), str(code), '1' if ignore_int else '0']
+    return [sys.executable, str(script), str(run_s), str(code), '1' if ignore_int else '0',
+            name, str(events or ''), str(until or '')]
+
+
+def _events(path: Path) -> dict[tuple[str, str], float]:
+    """Return {(node, event): monotonic time} of an events file (the last of each)."""
+    out = {}
+    for line in path.read_text().splitlines():
+        node, event, t_s = line.split()
+        out[(node, event)] = float(t_s)
+    return out
 
 
 def _supervisor(tmp_path, commands, **kw):
@@ -66,12 +89,18 @@ def test_clean_run_stops_everyone_with_sigint(tmp_path):
 
 
 def test_recorder_is_stopped_after_the_others(tmp_path):
-    sup = _supervisor(tmp_path, {'recorder': _cmd(tmp_path, -1), 'tracker': _cmd(tmp_path, -1),
-                                 'sim': _cmd(tmp_path, 0.3)}, drain_s=0.3)
-    sup.run()
-    tracker_end = sup.node('tracker').log_path.stat().st_mtime
-    recorder_end = sup.node('recorder').log_path.stat().st_mtime
-    assert recorder_end >= tracker_end + 0.2
+    events = tmp_path / 'events.txt'
+    sup = _supervisor(tmp_path, {
+        'recorder': _cmd(tmp_path, -1, name='recorder', events=events),
+        'tracker': _cmd(tmp_path, -1, name='tracker', events=events),
+        'sim': _cmd(tmp_path, 0.3, name='sim', events=events)}, drain_s=0.3)
+    outcome = sup.run()
+    assert outcome.completed and outcome.clean, outcome
+    t = _events(events)
+    # The recorder's SIGINT comes after the tracker exited, and at least the drain later
+    # (the supervisor starts the drain once it has seen the exit: a lower bound, no race).
+    assert t[('tracker', 'sigint')] < t[('tracker', 'exit')] < t[('recorder', 'sigint')]
+    assert t[('recorder', 'sigint')] - t[('tracker', 'exit')] >= 0.3
 
 
 def test_crashing_node_stops_the_rest_and_is_named(tmp_path):
@@ -90,10 +119,12 @@ def test_respawned_node_is_restarted_and_the_run_carries_on(tmp_path):
     specs = [_spec('recorder', last=True), _spec('tracker'), _spec('sim', drives=True)]
     sup = Supervisor(specs, tmp_path / 'logs', dict(__import__('os').environ),
                      commands={'recorder': _cmd(tmp_path, -1), 'tracker': _cmd(tmp_path, 0.3, 9),
-                               'sim': _cmd(tmp_path, 1.5)},
+                               'sim': _cmd(tmp_path, -1)},
                      respawn=['tracker'], max_restarts=2)
     outcome = sup.run()
-    # The tracker crashes every 0.3 s: restarted twice, then the third crash fails the run.
+    # The tracker crashes 0.3 s after each start: restarted twice, then the third crash fails
+    # the run (the simulator runs until stopped, so no start-up time on a loaded machine can
+    # end the run first).
     assert outcome.restarts == {'tracker': 2}
     assert outcome.failed_node == 'tracker'
     assert 'restart 2 of 2' in ''.join(sup.node('tracker').tail(50))
@@ -101,17 +132,25 @@ def test_respawned_node_is_restarted_and_the_run_carries_on(tmp_path):
 
 def test_one_restart_keeps_the_run(tmp_path):
     specs = [_spec('recorder', last=True), _spec('tracker'), _spec('sim', drives=True)]
+    events, sim_done = tmp_path / 'events.txt', tmp_path / 'sim_done'
     sup = Supervisor(specs, tmp_path / 'logs', dict(__import__('os').environ),
-                     commands={'recorder': _cmd(tmp_path, -1), 'tracker': _cmd(tmp_path, -1),
-                               'sim': _cmd(tmp_path, 1.5)},
+                     commands={'recorder': _cmd(tmp_path, -1),
+                               'tracker': _cmd(tmp_path, -1, name='tracker', events=events),
+                               'sim': _cmd(tmp_path, -1, until=sim_done)},
                      respawn=['tracker'])
 
-    def kill_tracker_once(state={'done': False}):
-        if not state['done'] and sup.node('tracker').process is not None:
+    def kill_tracker_once(state={'killed': False}):
+        # Kill the tracker once; end the run (the simulator's file) only when the restarted
+        # tracker has started: counts of starts, not a race with a 1.5 s simulator.
+        starts = events.read_text().count('tracker started') if events.exists() else 0
+        if not state['killed'] and starts == 1:
             sup.node('tracker').signal(signal.SIGKILL)
-            state['done'] = True
+            state['killed'] = True
+        elif state['killed'] and starts == 2:
+            sim_done.touch()
 
-    outcome = sup.run(progress=kill_tracker_once, progress_period_s=0.5)
+    outcome = sup.run(progress=kill_tracker_once, progress_period_s=0.1,
+                      run_timeout_s=60.0)
     assert outcome.completed and outcome.restarts == {'tracker': 1}
     assert outcome.exit_codes['tracker'] == 0
 
