@@ -7,8 +7,9 @@ validation_pkg/test/test_validation_recorder_node.py restarts a publisher inside
 here the publisher is a process that exits and is started again (a new DDS participant whose
 sequence numbers start again at 1), as when the simulator or tracker is restarted. Every
 message of the three runs must be in the bag, none counted as lost in transport. A topic with
-publishers of two types must be recorded with one of them, with an error naming both, and the
-recorder must finish the bag normally.
+publishers of two types must be recorded with the type of the publisher the recorder saw
+first, whichever it is (one test each, the order of the publishers forced), with an error
+naming both, and the recorder must finish the bag normally.
 """
 from __future__ import annotations
 
@@ -170,48 +171,87 @@ def test_a_publishing_process_that_restarts_is_recorded_without_loss(
     assert rosbags_counts(bag) == {TOPIC: 90}
 
 
-def test_publishers_of_two_types_on_one_topic(tmp_path: Path, watcher: Watcher) -> None:
-    bag, log = tmp_path / 'bag', tmp_path / 'recorder.txt'
-    # Fast DDS refuses two types on one topic within one participant: a second process.
-    texts = subprocess.Popen([sys.executable, '-c', TEXT_PUBLISHER], env=os.environ.copy(),
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ints = watcher.node.create_publisher(Int32, '/faults/mixed', QoSProfile(depth=100))
-    recorder = None
-    try:
-        assert watcher.spin_until(
-            lambda: watcher.node.count_publishers('/faults/mixed') == 2, 20.0)
-        recorder = start_recorder(bag, '[/faults/mixed]', log)
-        # The recorder keeps the type it saw first (its first look at the graph may see one
-        # publisher only) and names both once it sees both.
-        assert watcher.spin_until(lambda: 'several types' in log.read_text(), 20.0), \
-            log.read_text()
-        int_chosen = watcher.spin_until(lambda: ints.get_subscription_count() > 0, 2.0)
-        if int_chosen:
-            for i in range(20):
-                ints.publish(Int32(data=i))
-                watcher.spin_until(lambda: False, 0.01)
-        wanted = 20 if int_chosen else 5
-        assert watcher.spin_until(lambda: watcher.received('/faults/mixed') >= wanted, 20.0), \
-            watcher.values
-        code, _ = stop(recorder)
-    finally:
-        texts.kill()
-        texts.wait(timeout=10)
-        if recorder is not None and recorder.poll() is None:
-            recorder.kill()
-            recorder.wait(timeout=10)
-    err = log.read_text()
-    assert code == 0, err
+def _recorder_subscribed_as(watcher: Watcher, msg_type: str) -> bool:
+    return any(info.topic_type == msg_type and info.node_name == 'recorder_node'
+               for info in watcher.node.get_subscriptions_info_by_topic('/faults/mixed'))
+
+
+def _mixed_topic_outcome(bag: Path, err: str) -> tuple[str, list[bytes]]:
+    """Check the log and the bag of a two-type run; return the recorded type and messages."""
     assert 'Traceback' not in err
     assert [line for line in err.splitlines() if 'several types' in line][0].count(
         'std_msgs/msg/') == 3      # both types named, and the one recorded
     with BagReader(bag) as reader:
         recorded = reader.topics['/faults/mixed'].msg_type
         raw = [m.data for m in reader.messages(['/faults/mixed'])]
-    if int_chosen:
-        assert recorded == 'std_msgs/msg/Int32'
-        assert [deserialize_message(d, Int32).data for d in raw] == list(range(20))
-    else:
-        assert recorded == 'std_msgs/msg/String' and len(raw) >= 5
-        assert {deserialize_message(d, String).data for d in raw} == {'text'}
     assert rosbags_counts(bag) == {'/faults/mixed': len(raw)}
+    return recorded, raw
+
+
+# The recorder keeps the type of the first publisher it sees and names both once it sees the
+# second. Which one it sees first is a race of discovery when both exist at its start, so
+# each test starts the publishers in its order and waits for the recorder's subscription.
+
+def test_publishers_of_two_types_the_first_one_seen_is_recorded(
+        tmp_path: Path, watcher: Watcher) -> None:
+    bag, log = tmp_path / 'bag', tmp_path / 'recorder.txt'
+    recorder = start_recorder(bag, '[/faults/mixed]', log)
+    # Fast DDS refuses two types on one topic within one participant: a second process.
+    texts = subprocess.Popen([sys.executable, '-c', TEXT_PUBLISHER], env=os.environ.copy(),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert watcher.spin_until(
+            lambda: _recorder_subscribed_as(watcher, 'std_msgs/msg/String'), 20.0)
+        assert watcher.spin_until(lambda: watcher.received('/faults/mixed') >= 5, 20.0), \
+            watcher.values
+        ints = watcher.node.create_publisher(Int32, '/faults/mixed', QoSProfile(depth=100))
+        assert watcher.spin_until(lambda: 'several types' in log.read_text(), 20.0), \
+            log.read_text()
+        for i in range(20):       # no String subscription matches these
+            ints.publish(Int32(data=i))
+            watcher.spin_until(lambda: False, 0.01)
+        assert ints.get_subscription_count() == 0
+        code, _ = stop(recorder)
+    finally:
+        texts.kill()
+        texts.wait(timeout=10)
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait(timeout=10)
+    err = log.read_text()
+    assert code == 0, err
+    recorded, raw = _mixed_topic_outcome(bag, err)
+    assert recorded == 'std_msgs/msg/String' and len(raw) >= 5
+    assert {deserialize_message(d, String).data for d in raw} == {'text'}
+
+
+def test_publishers_of_two_types_a_later_one_does_not_displace_the_first(
+        tmp_path: Path, watcher: Watcher) -> None:
+    bag, log = tmp_path / 'bag', tmp_path / 'recorder.txt'
+    ints = watcher.node.create_publisher(Int32, '/faults/mixed', QoSProfile(depth=100))
+    recorder = start_recorder(bag, '[/faults/mixed]', log)
+    texts = None
+    try:
+        assert watcher.spin_until(lambda: ints.get_subscription_count() > 0, 20.0)
+        texts = subprocess.Popen([sys.executable, '-c', TEXT_PUBLISHER], env=os.environ.copy(),
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert watcher.spin_until(lambda: 'several types' in log.read_text(), 20.0), \
+            log.read_text()
+        for i in range(20):
+            ints.publish(Int32(data=i))
+            watcher.spin_until(lambda: False, 0.01)
+        assert watcher.spin_until(lambda: watcher.received('/faults/mixed') == 20, 20.0), \
+            watcher.values
+        code, _ = stop(recorder)
+    finally:
+        if texts is not None:
+            texts.kill()
+            texts.wait(timeout=10)
+        if recorder.poll() is None:
+            recorder.kill()
+            recorder.wait(timeout=10)
+    err = log.read_text()
+    assert code == 0, err
+    recorded, raw = _mixed_topic_outcome(bag, err)
+    assert recorded == 'std_msgs/msg/Int32'
+    assert [deserialize_message(d, Int32).data for d in raw] == list(range(20))
