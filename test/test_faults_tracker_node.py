@@ -91,12 +91,19 @@ class Peer:
         self.infos.publish(msg)
 
     def good_frame(self, timeout_s: float = 10.0) -> None:
-        """Send camera info and a good frame; assert its pose comes back with its stamp."""
-        t_ns = 5 * 10**9 + self._sent_good * 33_333_333
-        rgb = self._good[self._sent_good % len(self._good)]
-        self._sent_good += 1
-        self.info()
-        self.images.publish(_stamp(fill_image_msg(Image(), rgb), t_ns))
+        """
+        Send camera info and two good frames; assert the second's pose comes back.
+
+        Faults that reach the estimator (decodable junk frames) may lose the track; the first
+        good frame after a loss is then only a tentative re-acquisition (no pose,
+        docs/tracker.md) and the next one, 2 px on, confirms it.
+        """
+        for rgb in self._good[:2]:
+            t_ns = 5 * 10**9 + self._sent_good * 33_333_333
+            self._sent_good += 1
+            self.info()
+            self.images.publish(_stamp(fill_image_msg(Image(), rgb), t_ns))
+            self.pause(0.005)
         assert self.spin_until(lambda: t_ns in self.poses, timeout_s), (
             f'good frame {self._sent_good} not tracked')
 
@@ -155,8 +162,11 @@ def test_every_encoding_string_then_a_good_frame(tracker) -> None:
             peer.good_frame()
     peer.good_frame()
     assert proc.poll() is None
-    assert peer.spin_until(lambda: peer.diag.get('bad_images', 0) >= before + 10, 5.0), \
-        peer.diag
+    # Sent 4 ms apart, every one arrives (measured 53 of 53): at most 3 may be lost.
+    sent = len(unsupported) + 5
+    assert peer.spin_until(lambda: peer.diag.get('bad_images', 0) >= before + sent - 3, 5.0), \
+        (sent, peer.diag)
+    assert peer.diag['bad_images'] <= before + sent
 
 
 @pytest.mark.parametrize('k', [
@@ -232,9 +242,16 @@ def _malformed(rng: np.random.Generator) -> Image:
     return _stamp(msg, int(rng.integers(0, 10**9)))
 
 
+def _accounted(diag: dict[str, float]) -> bool:
+    """Return whether every image the node received was refused, replaced or processed."""
+    return diag.get('received', -1) == sum(diag.get(k, 0) for k in (
+        'bad_images', 'dropped', 'processed', 'no_camera_info'))
+
+
 def test_fuzz_1000_malformed_images_between_good_frames(tracker) -> None:
     proc, peer, _ = tracker
-    before = peer.diag.get('bad_images', 0)
+    assert peer.spin_until(lambda: _accounted(peer.diag), 5.0), peer.diag
+    before = dict(peer.diag)
     rng = np.random.default_rng(2024)
     sent = 0
     for batch in range(40):
@@ -244,8 +261,15 @@ def test_fuzz_1000_malformed_images_between_good_frames(tracker) -> None:
         peer.pause(0.02)
         peer.good_frame()
     assert sent == 1000 and proc.poll() is None
-    assert peer.spin_until(lambda: peer.diag.get('bad_images', 0) >= before + 100, 5.0), \
-        peer.diag
+    assert peer.spin_until(lambda: _accounted(peer.diag), 5.0), peer.diag
+    got = {k: peer.diag[k] - before.get(k, 0) for k in ('received', 'bad_images', 'dropped')}
+    # Measured over six runs, of the 1000 bad and 80 good frames sent in bursts of 25: 598-866
+    # received (0.55-0.80; the rest lost by best effort, more on a loaded machine), 344-550
+    # refused as bad, 179-240 replaced in the node's queue before being looked at. Thresholds
+    # about 0.7x the lowest; by construction at least the 5 last of each burst (the reader's
+    # sensor-data depth) arrive, 0.26 of what is sent.
+    assert 0.4 * (sent + 80) <= got['received'] <= sent + 80, got
+    assert 0.25 * sent <= got['bad_images'] <= sent, got
 
 
 def test_sigint_after_the_faults_exits_0_without_traceback(tracker) -> None:
