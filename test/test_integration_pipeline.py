@@ -67,11 +67,19 @@ def test_truth_and_estimates_for_the_frames_and_scores(pipeline_run):
     out, _ = pipeline_run
     score = json.loads((out / 'score.json').read_text())
     frames = score['frames']
+    # Measured (10 s, default scenario): 300 images, 300 truth, 300 estimates, 300 matched.
     assert frames['truth'] >= 0.99 * frames['images']
     assert frames['estimates'] >= 0.99 * frames['images']
     assert frames['matched'] >= 0.99 * frames['images']
+    # Measured R^2: x 99.996, y 99.994, angle 99.998 %; the threshold is the lowest minus a
+    # noise band of 0.044 (1 - R^2 up to 8x the measured). R^2 alone hides a bias of a pixel
+    # on a 77 px spread, so the RMSE is held at 2x its measured value too (x 0.45 px, y 0.62 px,
+    # angle 0.133 deg).
     for axis in ('x', 'y', 'angle'):
-        assert score['r2_percent'][axis] >= 99.0, score['r2_percent']
+        assert score['r2_percent'][axis] >= 99.95, score['r2_percent']
+    assert score['rmse']['x_px'] <= 0.9, score['rmse']
+    assert score['rmse']['y_px'] <= 1.25, score['rmse']
+    assert score['rmse']['angle_deg'] <= 0.27, score['rmse']
     for name in ('report.md',):
         assert (out / name).is_file()
     assert list(out.glob('*.png'))

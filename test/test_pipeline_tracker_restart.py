@@ -13,7 +13,31 @@ import subprocess
 import sys
 import time
 
+from bag_pkg.reader import BagReader
+from common_pkg import contract
+from common_pkg.stamps import header_ns
+from geometry_msgs.msg import PoseStamped
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import CameraInfo
+
 ROOT = Path(__file__).resolve().parents[1]
+# Frames on their way to the tracker when it is killed are lost with it: the gap may start a
+# little before the kill (measured over three runs: its first frame received 0.003-0.08 s
+# before the kill), and it ends when the restarted tracker tracks again (measured 1.97-3.13 s
+# after the kill on the loaded machine; 10 s allowed).
+BEFORE_KILL_NS = 500_000_000
+RESTART_MAX_NS = 10_000_000_000
+
+
+def _runs(indices: list[int]) -> list[list[int]]:
+    """Split sorted indices into runs of consecutive ones."""
+    runs: list[list[int]] = []
+    for i in indices:
+        if runs and i == runs[-1][-1] + 1:
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    return runs
 
 
 def _processes(domain_id: int, name: str) -> list[int]:
@@ -72,5 +96,26 @@ def test_tracker_killed_mid_run_is_restarted_and_the_gap_is_scored_as_lost(
     assert lost >= 3, frames  # the restart takes longer than a few frame periods
     # Tracking resumed after the restart: estimates cover the end of the run.
     assert frames['estimates'] >= 0.5 * frames['images']
-    assert score['r2_percent']['x'] >= 99.0
-    assert killed_at_ns > 0
+    # Measured on the frames tracked: R^2 x 99.994 % and RMSE x 0.44-0.46 px over two runs;
+    # the thresholds are the R^2 minus a noise band of 0.044 and 2x the RMSE.
+    assert score['r2_percent']['x'] >= 99.95, score['r2_percent']
+    assert score['rmse']['x_px'] <= 0.9, score['rmse']
+
+    # The gap is at the kill: the longest run of frames without an estimate starts (by the
+    # recorder's wall-clock receive time, the clock of time.time_ns() here) around the kill,
+    # ends within the restart time, and tracking resumes after it. A loaded machine may drop
+    # a few frames elsewhere (measured: 8 at the start of a run), never as many as the gap.
+    with BagReader(out / 'bag') as reader:
+        frames_log_ns = {header_ns(deserialize_message(m.data, CameraInfo)): m.log_time_ns
+                         for m in reader.messages([contract.CAMERA_INFO_TOPIC])}
+        estimated = {header_ns(deserialize_message(m.data, PoseStamped))
+                     for m in reader.messages([contract.TRACKER_POSE_TOPIC])}
+    order = sorted(frames_log_ns)
+    missing = [i for i, t_ns in enumerate(order) if t_ns not in estimated]
+    gap = max(_runs(missing), key=len)
+    start_s = (frames_log_ns[order[gap[0]]] - killed_at_ns) / 1e9
+    end_s = (frames_log_ns[order[gap[-1]]] - killed_at_ns) / 1e9
+    assert -BEFORE_KILL_NS / 1e9 <= start_s <= 0.2, (start_s, end_s, missing)
+    assert end_s < RESTART_MAX_NS / 1e9, (start_s, end_s)
+    assert gap[-1] < len(order) - 1, 'tracking did not resume after the restart'
+    assert len(missing) - len(gap) < len(gap), missing
