@@ -33,12 +33,14 @@ REQUIRED_FIGURES = [
 
 
 @pytest.fixture(scope='module')
-def quick_run(tmp_path_factory):
+def quick_run(tmp_path_factory, module_ros_domain):
+    # A module fixture runs before the per-test domain is set: without a domain of its own the
+    # bench took the ambient one (150 when none), shared with a second suite running at once.
     out = tmp_path_factory.mktemp('bench') / 'bench.json'
     env = dict(os.environ)
     proc = subprocess.Popen(
         [str(ROOT / 'launch_scripts' / 'run_bench'), '--quick', '--out', str(out),
-         '--domain-id', env.get('ROS_DOMAIN_ID', '150')],
+         '--domain-id', str(module_ros_domain)],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
     try:
