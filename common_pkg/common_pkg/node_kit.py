@@ -193,5 +193,12 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None, *
             if finish is not None:
                 code = finish(node) or code
             node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:
+            # rclpy's SIGINT handler may shut the context down between try_shutdown's check
+            # and its shutdown (a signal while the node stops): rcl then raises RCLError
+            # 'rcl_shutdown already called' (seen once with two suites loading 2 cores).
+            if rclpy.ok():
+                raise
     return code
