@@ -55,9 +55,12 @@ def test_every_published_frame_is_recorded(pipeline_run):
     assert published >= DURATION_S * 30 * 0.99
     score = json.loads((out / 'score.json').read_text())
     recorded = score['frames']['images']
-    dropped = [int(n) for n in re.findall(r'dropped[^0-9]{0,20}(\d+)',
-                                          _log(out, 'recorder_node'))]
-    reported = max(dropped) if dropped else 0
+    # The recorder reports every image it did not record: dropped in its queue, or lost in
+    # transport (a gap in the single publisher's sequence numbers; best effort may lose a
+    # frame on a loaded machine). Its stop report has one line per topic with both.
+    line = re.search(r'/ECM/camera/image_raw\s+\d+\s+\(dropped (\d+), lost in transport (\d+)\)',
+                     _log(out, 'recorder_node'))
+    reported = int(line.group(1)) + int(line.group(2)) if line else 0
     lost = published - recorded
     assert lost >= 0
     assert lost <= reported and lost <= 0.01 * published, (published, recorded, reported)
