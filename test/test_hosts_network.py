@@ -7,6 +7,7 @@ link options) run everywhere.
 """
 import argparse
 import importlib.util
+import json
 from pathlib import Path
 import subprocess
 import sys
@@ -23,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 NEEDS_ROOT = pytest.mark.skipif(missing_requirements() is not None,
                                 reason=f'not run: {missing_requirements()}')
 
-# A receiver that counts datagrams on a port (unicast and the group) until 1 s of silence,
+# A receiver that counts datagrams on a port (unicast and the group) until 3 s of silence,
 # and a sender of N datagrams; both bounded in time by the subprocess timeouts below.
 RECEIVER = """
 import socket, struct, sys
@@ -39,7 +40,7 @@ try:
     while True:
         nbytes += len(s.recv(65536))
         n += 1
-        s.settimeout(1.0)
+        s.settimeout(3.0)
 except socket.timeout:
     pass
 print(n, nbytes, flush=True)
@@ -56,9 +57,33 @@ for _ in range(count):
 """
 
 
+def _resolve_neighbour(hosts: VirtualHosts, src: str, dst: str) -> None:
+    """
+    Give src a permanent neighbour entry for dst's address.
+
+    Otherwise the first datagrams wait for ARP, the loss rule may drop the ARP request itself
+    (the kernel retries after 1 s), and the kernel silently drops what does not fit its queue
+    of unresolved packets: losses that no counter shows.
+    """
+    def links(host: str) -> list[dict]:
+        out = subprocess.run(['ip', '-n', hosts.namespace(host), '-j', 'addr', 'show'],
+                             capture_output=True, text=True, check=True, timeout=10).stdout
+        return [link for link in json.loads(out) if link.get('ifname') != 'lo']
+
+    target = hosts.address(dst)
+    mac = next(link['address'] for link in links(dst)
+               if any(a.get('local') == target for a in link.get('addr_info', [])))
+    dev = next(link['ifname'] for link in links(src)
+               if any(a.get('family') == 'inet' for a in link.get('addr_info', [])))
+    subprocess.run(['ip', '-n', hosts.namespace(src), 'neigh', 'replace', target, 'lladdr',
+                    mac, 'dev', dev, 'nud', 'permanent'], check=True, timeout=10)
+
+
 def _send_and_count(hosts: VirtualHosts, src: str, dst: str, to_address: str, count: int,
                     size: int, pause_s: float) -> tuple[int, int]:
     """Return (datagrams, bytes) the receiver on dst got of count sent from src."""
+    if to_address == hosts.address(dst):
+        _resolve_neighbour(hosts, src, dst)
     rx = subprocess.Popen(hosts.command(dst, [sys.executable, '-c', RECEIVER, '5']),
                           stdout=subprocess.PIPE, text=True)
     try:
