@@ -18,7 +18,7 @@ from sim_pkg import dh
 from sim_pkg.camera_effects import CameraEffects
 from sim_pkg.errors import ScenarioError, TrajectoryError
 from sim_pkg.model_files import scenario_path
-from sim_pkg.scene_config import (EcmMotion, LightSpec, MaterialsConfig, parse_ecm_motion,
+from sim_pkg.scene_config import (EcmMotion, LightSpec, mapping, MaterialsConfig, parse_ecm_motion,
                                   parse_light, parse_materials, parse_scene, SceneConfig)
 from sim_pkg.scene_generator import SCENE_OBJECT_SLOTS
 from sim_pkg.trajectories import params_from_dict, PRESET_PARAMS, SutureParams
@@ -128,18 +128,6 @@ def _integer(value: Any, key: str, where: str, lo: int, hi: int) -> int:
     return value
 
 
-def _mapping(value: Any, key: str, where: str, allowed: set[str]) -> dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise ScenarioError(f'{where}: {key} must be a mapping, got {_type_name(value)}')
-    for k in value:
-        if k not in allowed:
-            raise ScenarioError(f'{where}: unknown key {key + "." if key else ""}{k} '
-                                f'(allowed: {", ".join(sorted(allowed))})')
-    return value
-
-
 CAMERA_GEOMETRY_KEYS = {'width', 'height', 'fovy_deg', 'rate_hz'}
 CAMERA_EFFECT_KEYS = {'exposure_time_s', 'exposure', 'gain', 'full_well_e', 'read_noise_e',
                       'gamma', 'white_balance', 'vignetting', 'distortion', 'defocus_radius_px',
@@ -196,7 +184,7 @@ def _camera_effects(d: dict[str, Any], rate_hz: float, where: str) -> CameraEffe
 
 
 def _camera(raw: Any, where: str) -> CameraConfig:
-    d = _mapping(raw, 'camera', where, CAMERA_GEOMETRY_KEYS | CAMERA_EFFECT_KEYS)
+    d = mapping(raw, 'camera', where, CAMERA_GEOMETRY_KEYS | CAMERA_EFFECT_KEYS)
     base = CameraConfig()
     rate_hz = _number(d.get('rate_hz', base.rate_hz), 'camera.rate_hz', where, 0.0,
                       MAX_RATE_HZ, lo_open=True)
@@ -212,9 +200,9 @@ def _camera(raw: Any, where: str) -> CameraConfig:
 
 
 def _ecm(raw: Any, where: str) -> EcmConfig:
-    d = _mapping(raw, 'ecm', where, {'joint_positions', 'motion'})
-    j = _mapping(d.get('joint_positions'), 'ecm.joint_positions', where,
-                 {'yaw', 'pitch', 'insertion', 'roll'})
+    d = mapping(raw, 'ecm', where, {'joint_positions', 'motion'})
+    j = mapping(d.get('joint_positions'), 'ecm.joint_positions', where,
+                {'yaw', 'pitch', 'insertion', 'roll'})
     base = EcmConfig().as_dict()
     values = {}
     for joint in dh.ECM_JOINTS:
@@ -235,7 +223,7 @@ def _ecm(raw: Any, where: str) -> EcmConfig:
 def _lighting(raw: Any, where: str) -> LightingConfig:
     names = ('headlight_ambient', 'headlight_diffuse', 'overhead_diffuse', 'scope_light_diffuse')
     lights = ('scope_light', 'overhead_light', 'side_light')
-    d = _mapping(raw, 'lighting', where, set(names) | {'shadows'} | set(lights))
+    d = mapping(raw, 'lighting', where, set(names) | {'shadows'} | set(lights))
     base = LightingConfig()
     values: dict[str, Any] = {n: _number(d.get(n, getattr(base, n)), f'lighting.{n}', where,
                                          0.0, 1.0) for n in names}
@@ -264,7 +252,7 @@ def parse_band_rgb(value: Any, key: str, where: str) -> tuple[float, float, floa
 
 
 def _trajectory(raw: Any, where: str) -> TrajectoryConfig:
-    d = _mapping(raw, 'trajectory', where, {'preset', 'params'})
+    d = mapping(raw, 'trajectory', where, {'preset', 'params'})
     preset = d.get('preset', 'suture')
     if not isinstance(preset, str) or preset not in PRESET_PARAMS:
         raise ScenarioError(f'{where}: trajectory.preset must be one of '
@@ -285,14 +273,14 @@ TOP_KEYS = {'name', 'description', 'duration_s', 'seed', 'camera', 'ecm', 'light
 
 def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
     """Return a validated Scenario from parsed YAML; where names the source in errors."""
-    d = _mapping(raw, '', where, TOP_KEYS)
+    d = mapping(raw, '', where, TOP_KEYS)
     name = d.get('name', Path(where).stem)
     if not isinstance(name, str) or not name:
         raise ScenarioError(f'{where}: name must be a non-empty string, got {name!r}')
     description = d.get('description', '')
     if not isinstance(description, str):
         raise ScenarioError(f'{where}: description must be a string')
-    instrument = _mapping(d.get('instrument'), 'instrument', where, {'band_rgb'})
+    instrument = mapping(d.get('instrument'), 'instrument', where, {'band_rgb'})
     return Scenario(
         name=name,
         description=description,

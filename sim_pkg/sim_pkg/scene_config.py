@@ -102,8 +102,8 @@ def mapping(value: Any, key: str, where: str, allowed: set[str]) -> dict[str, An
         raise ScenarioError(f'{where}: {key} must be a mapping, got {_type_name(value)}')
     for k in value:
         if k not in allowed:
-            raise ScenarioError(f'{where}: unknown key {key}.{k} (allowed: '
-                                f'{", ".join(sorted(allowed))})')
+            raise ScenarioError(f'{where}: unknown key {key + "." if key else ""}{k} '
+                                f'(allowed: {", ".join(sorted(allowed))})')
     return value
 
 
