@@ -24,6 +24,8 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 
 PSM = 'PSM1'
 ECM = 'ECM'
+# The second instrument of bimanual scenarios; one-arm scenarios have PSM1 only.
+PSM2 = 'PSM2'
 
 CAMERA_NAMESPACE = '/ECM/camera'
 IMAGE_TOPIC = f'{CAMERA_NAMESPACE}/image_raw'
@@ -35,10 +37,54 @@ IMAGE_COMPRESSED_TOPIC = f'{IMAGE_TOPIC}{COMPRESSED_SUFFIX}'
 CAMERA_SITE = 'ECM_camera'
 OPTICAL_FRAME = 'ECM_camera_optical'
 
+# Stereo scenarios (``camera.stereo``): two parallel rectified cameras in the endoscope's tip,
+# one stamp for both images of a pair. The left camera is the reference: the tracker and the
+# truth report in its optical frame. The right camera's projection P has Tx = -fx * baseline
+# (ROS's stereo convention). Mono scenarios use the ``/ECM/camera`` names above, unchanged.
+STEREO_EYES = ('left', 'right')
+# The dVRK Classic 12 mm endoscope's baseline (m), the default of ``camera.stereo.baseline_m``.
+DEFAULT_STEREO_BASELINE_M = 0.0055
+
+
+def stereo_namespace(eye: str) -> str:
+    """Return a stereo eye's camera namespace (``/ECM/left``, ``/ECM/right``)."""
+    return f'/{ECM}/{eye}'
+
+
+def stereo_image_topic(eye: str) -> str:
+    """Return a stereo eye's image topic (``/ECM/left/image_raw``)."""
+    return f'{stereo_namespace(eye)}/image_raw'
+
+
+def stereo_camera_info_topic(eye: str) -> str:
+    """Return a stereo eye's camera info topic (``/ECM/left/camera_info``)."""
+    return f'{stereo_namespace(eye)}/camera_info'
+
+
+def stereo_camera_site(eye: str) -> str:
+    """Return a stereo eye's MuJoCo camera name (``ECM_left``)."""
+    return f'{ECM}_{eye}'
+
+
+def stereo_optical_frame(eye: str) -> str:
+    """Return a stereo eye's optical frame and model site (``ECM_left_optical``)."""
+    return f'{ECM}_{eye}_optical'
+
+
+LEFT_IMAGE_TOPIC = stereo_image_topic('left')
+RIGHT_IMAGE_TOPIC = stereo_image_topic('right')
+LEFT_CAMERA_INFO_TOPIC = stereo_camera_info_topic('left')
+RIGHT_CAMERA_INFO_TOPIC = stereo_camera_info_topic('right')
+LEFT_OPTICAL_FRAME = stereo_optical_frame('left')
+RIGHT_OPTICAL_FRAME = stereo_optical_frame('right')
+
 DEFAULT_SCENARIO = 'suture'
 # The band colour of the default scenarios (linear RGB in [0, 1]): the one the tracker's
 # shipped HSV range is tuned for.
 DEFAULT_BAND_RGB = (0.0, 0.8, 0.1)
+# The second instrument's default band colour: a blue that neither the tissue (red-pink) nor
+# the first band (green) shares.
+DEFAULT_BAND_RGB_PSM2 = (0.05, 0.25, 0.9)
 
 
 def measured_js_topic(arm: str) -> str:
