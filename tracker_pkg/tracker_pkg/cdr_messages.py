@@ -13,6 +13,7 @@ the bytes; a sequence a uint32 count then the elements.
   encoding (string), is_bigendian (uint8), step (uint32), data (uint8 sequence).
 - CameraInfo: Header, height, width, distortion_model (string), d (float64 sequence),
   k (9 float64), ...
+- CompressedImage: Header, format (string), data (uint8 sequence).
 - PoseStamped: Header, position (3 float64), orientation (x, y, z, w float64).
 """
 from __future__ import annotations
@@ -135,6 +136,53 @@ class _Cursor:
         length = self.u32()
         self.need(length)
         self.pos += length
+
+    def string(self) -> str:
+        length = self.u32()
+        self.need(length)
+        raw = bytes(self.mv[self.pos:self.pos + length])
+        self.pos += length
+        return raw.rstrip(b'\x00').decode('utf-8', errors='replace')
+
+
+@dataclass(frozen=True)
+class CompressedImageCdr:
+    """The fields of one serialized CompressedImage; data is a view into the message bytes."""
+
+    stamp_ns: int
+    frame_id: str
+    format: str  # noqa: A003 - the message field's own name
+    data: memoryview
+
+
+def parse_compressed_image_cdr(buf: bytes | bytearray | memoryview) -> CompressedImageCdr:
+    """
+    Parse a CDR-serialized sensor_msgs/CompressedImage (Header, format string, uint8 data).
+
+    :raises ImageFormatError: truncated or not CDR.
+    """
+    c = _Cursor(buf, 'compressed image')
+    c.need(8)
+    sec, nanosec = (_STAMP_LE if c.little else _STAMP_BE).unpack_from(c.mv, c.pos)
+    c.pos += 8
+    frame_id = c.string()
+    fmt = c.string()
+    size = c.u32()
+    c.need(size)
+    return CompressedImageCdr(stamp_ns=sec * 1_000_000_000 + nanosec, frame_id=frame_id,
+                              format=fmt, data=c.mv[c.pos:c.pos + size])
+
+
+def header_stamp_ns_from_cdr(buf: bytes | bytearray | memoryview) -> int:
+    """
+    Return the header stamp of a CDR-serialized message that starts with a std_msgs/Header.
+
+    :raises ImageFormatError: truncated or not CDR.
+    """
+    c = _Cursor(buf, 'message')
+    c.need(8)
+    sec, nanosec = (_STAMP_LE if c.little else _STAMP_BE).unpack_from(c.mv, c.pos)
+    return sec * 1_000_000_000 + nanosec
 
 
 def camera_info_k_from_cdr(buf: bytes | bytearray | memoryview) -> tuple[float, ...]:

@@ -7,8 +7,12 @@ them, stamped with the image's stamp and logged at the image's log time: the pos
 (tracked or predicted frames), the filtered pose with covariance and the per-frame status.
 With smoother set, the filtered pose and the status's state are the forward-backward (RTS)
 smoothed ones: the best offline estimate of every frame from all frames. The input's own
-tracker outputs (/PSM1/tracker/*) are left out, and so are the images unless copy_images is
-set (they make the output as big as the input).
+tracker outputs (/PSM1/tracker/*) are left out, and so are the camera's images (raw and
+`/compressed`) unless copy_images is set (they make the output as big as the input).
+
+Images are raw (sensor_msgs/Image) or image_transport's compressed (sensor_msgs/CompressedImage,
+JPEG or PNG, what a real dVRK's video is recorded as); without an image topic given, the raw
+topic is read when the bag has raw images, else the compressed one.
 """
 from __future__ import annotations
 
@@ -20,20 +24,23 @@ from bag_pkg.errors import BagError
 from bag_pkg.qos import qos_profile
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
-from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, PSM,
-                                 TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC, TRACKER_STATUS_TOPIC)
+from common_pkg.contract import (CAMERA_INFO_TOPIC, COMPRESSED_SUFFIX, IMAGE_TOPIC, OPTICAL_FRAME,
+                                 PSM, TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC,
+                                 TRACKER_STATUS_TOPIC)
 import numpy as np
 from tracker_pkg.cdr_messages import (camera_info_d_from_cdr, camera_info_k_from_cdr,
-                                      diagnostic_status_cdr, parse_image_cdr, pose_stamped_cdr,
+                                      diagnostic_status_cdr, pose_stamped_cdr,
                                       pose_with_covariance_stamped_cdr)
+from tracker_pkg.compressed_image import (check_format, compressed_format_of,
+                                          COMPRESSED_IMAGE_TYPE, frame_from_cdr, IMAGE_TYPE,
+                                          IMAGE_TYPES)
 from tracker_pkg.core.estimator import Estimate, Estimator, EstimatorConfig
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
 from tracker_pkg.core.tracker import Tracker, TrackerConfig, TrackResult
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, RetrackError
 from tracker_pkg.estimate_messages import LEVELS, STATUS_NAME, status_values
-from tracker_pkg.image_conversion import camera_matrix_from_k, image_to_rgb
+from tracker_pkg.image_conversion import camera_matrix_from_k
 
-IMAGE_TYPE = 'sensor_msgs/msg/Image'
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 POSE_COV_TYPE = 'geometry_msgs/msg/PoseWithCovarianceStamped'
@@ -45,7 +52,8 @@ TRACKER_PREFIX = f'/{PSM}/tracker/'
 class RetrackOptions:
     """Topics and choices of a re-tracking run."""
 
-    image_topic: str = IMAGE_TOPIC
+    # None: the raw image topic when the bag has raw images, else its /compressed topic.
+    image_topic: str | None = None
     camera_info_topic: str = CAMERA_INFO_TOPIC
     pose_topic: str = TRACKER_POSE_TOPIC
     pose_cov_topic: str = TRACKER_POSE_COV_TOPIC
@@ -70,6 +78,7 @@ class RetrackStats:
     copied: int
     seconds: float
     warnings: tuple[str, ...] = ()
+    image_topic: str = ''
 
     @property
     def frames_per_s(self) -> float:
@@ -121,6 +130,39 @@ def _first_camera_matrix(reader: BagReader, topic: str) -> np.ndarray | None:
     return None
 
 
+def choose_image_topic(topics: dict, requested: str | None) -> str:
+    """
+    Return the image topic to re-track: the requested one, else raw, else compressed images.
+
+    Without a request: IMAGE_TOPIC when it holds images, else IMAGE_TOPIC + /compressed when
+    that does (a compressed-only recording), else IMAGE_TOPIC (refused by the caller).
+    """
+    if requested:
+        return requested
+    for topic in (IMAGE_TOPIC, IMAGE_TOPIC + COMPRESSED_SUFFIX):
+        info = topics.get(topic)
+        if info is not None and info.message_count > 0:
+            return topic
+    return IMAGE_TOPIC
+
+
+def camera_image_topics(image_topic: str) -> tuple[str, str]:
+    """Return the camera's raw and compressed topics, of either one of them."""
+    raw = (image_topic[:-len(COMPRESSED_SUFFIX)] if image_topic.endswith(COMPRESSED_SUFFIX)
+           else image_topic)
+    return raw, raw + COMPRESSED_SUFFIX
+
+
+def _check_first_compressed(reader: BagReader, topic: str, in_bag: str) -> None:
+    """Refuse a compressed topic whose first image has a format the tracker cannot decode."""
+    for msg in reader.messages(topics=[topic]):
+        try:
+            check_format(compressed_format_of(msg.data))
+        except ImageFormatError as exc:
+            raise RetrackError(f'{in_bag}: {topic}: {exc}') from None
+        return
+
+
 def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 options: RetrackOptions | None = None,
                 progress: Callable[[int, int], None] | None = None) -> RetrackStats:
@@ -128,8 +170,8 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
     Re-track the images of in_bag into a new bag out_bag.
 
     :param progress: called as progress(done, total) every few images.
-    :raises RetrackError: unreadable input, no images, no usable camera info (pinhole),
-        existing or unwritable output.
+    :raises RetrackError: unreadable input, no images, no usable camera info (pinhole), a
+        compressed format that is neither JPEG nor PNG, existing or unwritable output.
     """
     opts = options or RetrackOptions()
     cfg = (config or TrackerConfig()).validate()
@@ -140,15 +182,18 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
         raise RetrackError(f'cannot read {in_bag}: {exc}') from None
     with reader:
         topics = reader.topics
-        image_info = topics.get(opts.image_topic)
+        image_topic = choose_image_topic(topics, opts.image_topic)
+        image_info = topics.get(image_topic)
         if image_info is None or image_info.message_count == 0:
             raise RetrackError(_cause_first(
-                f'{in_bag}: no images on {opts.image_topic} (topics: '
+                f'{in_bag}: no images on {image_topic} (topics: '
                 f'{", ".join(topics) or "none"})', reader.warnings))
-        if image_info.msg_type != IMAGE_TYPE:
+        if image_info.msg_type not in IMAGE_TYPES:
             raise RetrackError(_cause_first(
-                f'{in_bag}: {opts.image_topic} is {image_info.msg_type or "of unknown type"}, '
-                f'not {IMAGE_TYPE}', reader.warnings))
+                f'{in_bag}: {image_topic} is {image_info.msg_type or "of unknown type"}, '
+                f'not {IMAGE_TYPE} or {COMPRESSED_IMAGE_TYPE}', reader.warnings))
+        if image_info.msg_type == COMPRESSED_IMAGE_TYPE:
+            _check_first_compressed(reader, image_topic, in_bag)
         k = None
         if opts.camera_info_topic in topics:
             k = _first_camera_matrix(reader, opts.camera_info_topic)
@@ -158,7 +203,7 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 'projection needs K)', reader.warnings))
         copied_topics = [t for t in topics
                          if t != opts.pose_topic and not t.startswith(TRACKER_PREFIX)
-                         and (t != opts.image_topic or opts.copy_images)]
+                         and (t not in camera_image_topics(image_topic) or opts.copy_images)]
         try:
             writer = BagWriter(out_bag, compression=opts.compression)
         except BagError as exc:
@@ -176,9 +221,9 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
             writer.add_topic(opts.pose_topic, POSE_TYPE, reliable)
             writer.add_topic(opts.pose_cov_topic, POSE_COV_TYPE, reliable)
             writer.add_topic(opts.status_topic, STATUS_TYPE, reliable)
-            wanted = copied_topics + ([opts.image_topic] if not opts.copy_images else [])
+            wanted = copied_topics + ([image_topic] if not opts.copy_images else [])
             for msg in reader.messages(topics=wanted):
-                if msg.topic != opts.image_topic:
+                if msg.topic != image_topic:
                     writer.write(msg.topic, msg.data, msg.log_time_ns, msg.publish_time_ns)
                     copied += 1
                     if msg.topic == opts.camera_info_topic:
@@ -195,12 +240,11 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 if progress is not None and (images % 25 == 0 or images == total):
                     progress(images, total)
                 try:
-                    img = parse_image_cdr(msg.data)
-                    rgb = image_to_rgb(img.height, img.width, img.encoding, img.step, img.data)
+                    img = frame_from_cdr(image_info.msg_type, msg.data)
                 except ImageFormatError:
                     bad_images += 1
                     continue
-                e = estimator.step(img.stamp_ns, rgb)
+                e = estimator.step(img.stamp_ns, img.rgb)
                 frame_id = opts.frame_id or img.frame_id
                 pose, cov, status = estimate_messages(e, frame_id)
                 t_log = msg.log_time_ns
@@ -233,4 +277,5 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
     return RetrackStats(images=images, estimates=estimates, lost=lost, predicted=predicted,
                         bad_images=bad_images,
                         bad_camera_infos=bad_infos, copied=copied,
-                        seconds=time.perf_counter() - start, warnings=warnings)
+                        seconds=time.perf_counter() - start, warnings=warnings,
+                        image_topic=image_topic)

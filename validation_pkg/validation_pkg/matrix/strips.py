@@ -2,7 +2,8 @@
 Worst-frame strips: the camera frames where a method did worst, truth and estimate drawn.
 
 The frames are read from the live recording's images (the re-tracked bag has none), by
-stamp; the frames are chosen by `scoring.detection.worst_frames`.
+stamp, raw or, in a compressed-only recording, from the image topic + `/compressed`; the
+frames are chosen by `scoring.detection.worst_frames`.
 """
 from __future__ import annotations
 
@@ -11,12 +12,12 @@ from pathlib import Path
 from typing import Sequence
 
 from bag_pkg.reader import BagReader
-from common_pkg.contract import IMAGE_TOPIC
+from common_pkg.contract import COMPRESSED_SUFFIX, IMAGE_TOPIC
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from tracker_pkg.cdr_messages import parse_image_cdr
-from tracker_pkg.image_conversion import image_to_rgb
+from tracker_pkg.cdr_messages import header_stamp_ns_from_cdr
+from tracker_pkg.compressed_image import frame_from_cdr
 from validation_pkg.scoring.detection import FrameDetections, VISIBILITY_NAMES
 
 # Yellow and magenta, outlined in black: readable on any band colour and on the tissue.
@@ -30,17 +31,24 @@ CROP_MIN_WIDTH_PX = 200.0
 
 def read_frames(bag: Path, stamps_ns: Sequence[int], topic: str = IMAGE_TOPIC
                 ) -> dict[int, NDArray[np.uint8]]:
-    """Return the RGB images of a recording with these stamps (those found)."""
+    """
+    Return the RGB images of a recording with these stamps (those found).
+
+    The raw topic, else its compressed one (JPEG or PNG); every frame is decoded by
+    `tracker_pkg.compressed_image.frame_from_cdr`, the tracker's own reader.
+    """
     wanted = {int(t) for t in stamps_ns}
     found: dict[int, NDArray[np.uint8]] = {}
     with BagReader(bag) as reader:
         if topic not in reader.topics:
-            return found
+            topic += COMPRESSED_SUFFIX
+            if topic not in reader.topics:
+                return found
+        msg_type = reader.topics[topic].msg_type
         for msg in reader.messages(topics=[topic]):
-            img = parse_image_cdr(msg.data)
-            if img.stamp_ns in wanted and img.stamp_ns not in found:
-                found[img.stamp_ns] = np.array(image_to_rgb(img.height, img.width,
-                                                            img.encoding, img.step, img.data))
+            t_ns = header_stamp_ns_from_cdr(msg.data)  # decode only the frames wanted
+            if t_ns in wanted and t_ns not in found:
+                found[t_ns] = np.array(frame_from_cdr(msg_type, msg.data).rgb)
                 if len(found) == len(wanted):
                     break
     return found

@@ -211,6 +211,9 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         except ScoringError as exc:
             raise ScoringError(_cause_first(str(exc), reader.warnings)) from None
         image_info = available.get(topics.image)
+        if image_info is None:
+            # A compressed-only recording (image_transport's compressed, a real dVRK's video).
+            image_info = available.get(topics.image + contract.COMPRESSED_SUFFIX)
         image_count = image_info.message_count if image_info is not None else 0
         if image_info is None:
             # Re-tracked bags keep the camera info (one per image) and leave the images out.
