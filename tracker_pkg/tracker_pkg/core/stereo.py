@@ -1,0 +1,403 @@
+"""
+The stereo endoscope: pairing the two eyes' images by stamp, and triangulating the band.
+
+Pairing (`StereoPairer`): both images of a pair carry the same stamp. Each eye's images wait
+in a bounded table (at most `max_pending` per eye, none older than `max_age_ns` behind the
+newest stamp seen) until the other eye's image with the same stamp arrives; the pair then goes
+out, in stamp order. Nothing waits forever, and every image is counted exactly once: paired,
+unpaired (its partner never came: evicted by the bound or the age, or left at the end) or
+dropped as old (it came after a newer pair had gone out: tracking it would run the tracker
+backwards in time).
+
+Triangulation (`StereoCameras`, `triangulate_band`), for a rectified pair as ROS's stereo
+convention has it: the left projection P_l = K [I | 0] is the reference (the results are in
+the left optical frame), the right one P_r = K' [I | t] with P_r[0, 3] = Tx = -fx * baseline,
+the same rows 2 and 3 (same fy, cy: rectified, epipolar lines are image rows).
+
+- The band's centre: its depth from the disparity. Two disparities are measured at the left
+  centre's row: the points' (the two images of the band's centre) and the lines' (the
+  horizontal offset of the right image line from the left centre); the lines' is exact along
+  the line's normal but grows as 1 / sin(theta) with theta the line's angle to the epipolar
+  rows, so the two are weighted by their variances (`point_sigma_px`, `line_sigma_px` /
+  sin(theta)). The centre is on the left centre's ray at that depth: it projects exactly onto
+  the left image's measurement.
+- The shaft's axis: each image line and its camera's centre span a plane (pi = P^T l); the
+  axis is the planes' intersection. A line along the epipolar rows puts both planes through
+  the baseline (the same plane): when theta is under `min_epipolar_angle_deg` the axis comes
+  instead from the band's two end points (the cylinder model's caps, each triangulated by its
+  disparity) and is flagged (`axis_from_ends`); without them, the left line's direction in the
+  plane of constant depth (flagged too). The axis's sign: toward the tip, as the left image's
+  direction says.
+
+Pure numpy; no ROS.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+import math
+from typing import Callable, Generic, Sequence, TypeVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tracker_pkg.core.image_geometry import matrix_to_quat_wxyz
+from tracker_pkg.errors import TrackerError
+
+T = TypeVar('T')
+EYES = ('left', 'right')
+
+
+class StereoError(TrackerError):
+    """A pair of camera infos that is not a rectified stereo pair (one line, names the cause)."""
+
+
+# --- pairing --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PairCounts:
+    """How the images of both eyes went: each image counted exactly once."""
+
+    paired: int = 0
+    unpaired_left: int = 0
+    unpaired_right: int = 0
+    dropped_old: int = 0
+    pending_left: int = 0
+    pending_right: int = 0
+
+
+class StereoPairer(Generic[T]):
+    """
+    Pair left and right images by their stamp; bounded and counted.
+
+    `add(eye, t_ns, item)` returns the pairs completed by that image, oldest first, as
+    (t_ns, left_item, right_item). Not thread-safe: the caller holds a lock.
+    """
+
+    def __init__(self, max_pending: int = 4, max_age_ns: int = 200_000_000) -> None:
+        """Keep at most max_pending images per eye, none older than max_age_ns."""
+        if max_pending < 1:
+            raise ValueError(f'max_pending must be >= 1, got {max_pending}')
+        if max_age_ns < 0:
+            raise ValueError(f'max_age_ns must be >= 0, got {max_age_ns}')
+        self.max_pending = int(max_pending)
+        self.max_age_ns = int(max_age_ns)
+        self._pending: dict[str, OrderedDict[int, T]] = {e: OrderedDict() for e in EYES}
+        self._newest_ns: int | None = None
+        self._last_pair_ns: int | None = None
+        self.paired = 0
+        self.unpaired = dict.fromkeys(EYES, 0)
+        self.dropped_old = 0
+
+    @property
+    def counts(self) -> PairCounts:
+        """Return the counters (pending: waiting now for their partner)."""
+        return PairCounts(self.paired, self.unpaired['left'], self.unpaired['right'],
+                          self.dropped_old, len(self._pending['left']),
+                          len(self._pending['right']))
+
+    def add(self, eye: str, t_ns: int, item: T) -> list[tuple[int, T, T]]:
+        """Add one eye's image; return the pairs it completes (at most one)."""
+        if eye not in EYES:
+            raise ValueError(f'eye must be one of {EYES}, got {eye!r}')
+        t_ns = int(t_ns)
+        other = 'right' if eye == 'left' else 'left'
+        if self._last_pair_ns is not None and t_ns <= self._last_pair_ns:
+            # A newer pair went out already (or this stamp's): too late to be tracked.
+            self.dropped_old += 1
+            if t_ns in self._pending[other]:
+                del self._pending[other][t_ns]
+                self.unpaired[other] += 1
+            return []
+        if self._newest_ns is None or t_ns > self._newest_ns:
+            self._newest_ns = t_ns
+        mine = self._pending[eye]
+        if t_ns in self._pending[other]:
+            partner = self._pending[other].pop(t_ns)
+            left, right = (item, partner) if eye == 'left' else (partner, item)
+            self.paired += 1
+            self._last_pair_ns = t_ns
+            # Anything older than this pair can no longer go out in order.
+            for e in EYES:
+                self._evict(e, lambda s: s < t_ns)
+            self._evict_old()
+            return [(t_ns, left, right)]
+        if t_ns in mine:
+            # The same eye twice with one stamp: the newer image replaces the older.
+            self.unpaired[eye] += 1
+            del mine[t_ns]
+        mine[t_ns] = item
+        while len(mine) > self.max_pending:
+            oldest = min(mine)
+            del mine[oldest]
+            self.unpaired[eye] += 1
+        self._evict_old()
+        return []
+
+    def flush(self) -> int:
+        """Count every waiting image as unpaired and forget it; return how many."""
+        n = 0
+        for e in EYES:
+            n += len(self._pending[e])
+            self.unpaired[e] += len(self._pending[e])
+            self._pending[e].clear()
+        return n
+
+    def _evict(self, eye: str, old: Callable[[int], bool]) -> None:
+        table = self._pending[eye]
+        for s in [s for s in table if old(s)]:
+            del table[s]
+            self.unpaired[eye] += 1
+
+    def _evict_old(self) -> None:
+        if self._newest_ns is None:
+            return
+        limit = self._newest_ns - self.max_age_ns
+        for e in EYES:
+            self._evict(e, lambda s: s < limit)
+
+
+# --- triangulation --------------------------------------------------------------------------
+
+
+def _finite_matrix(p: ArrayLike, name: str) -> NDArray[np.float64]:
+    try:
+        m = np.asarray(p, dtype=np.float64).reshape(3, 4)
+    except ValueError:
+        raise StereoError(f'{name}: P must hold 12 numbers (3x4)') from None
+    if not np.all(np.isfinite(m)):
+        raise StereoError(f'{name}: P has non-finite values')
+    return m
+
+
+@dataclass(frozen=True)
+class StereoCameras:
+    """A rectified stereo pair from the two camera infos' P matrices (left is the reference)."""
+
+    p_left: NDArray[np.float64]
+    p_right: NDArray[np.float64]
+
+    @staticmethod
+    def from_projections(p_left: ArrayLike, p_right: ArrayLike,
+                         rel_tol: float = 1e-6) -> 'StereoCameras':
+        """
+        Check and return a rectified pair.
+
+        :raises StereoError: not 3x4, non-finite, non-positive focal lengths, a left P with a
+            translation, rows 2 and 3 not the same (not rectified), or Tx >= 0.
+        """
+        pl = _finite_matrix(p_left, 'left camera info')
+        pr = _finite_matrix(p_right, 'right camera info')
+        fx, fy = pl[0, 0], pl[1, 1]
+        if not (fx > 0.0 and fy > 0.0):
+            raise StereoError(f'left camera info: P focal lengths must be > 0, got fx={fx:g} '
+                              f'fy={fy:g}')
+        scale = max(abs(fx), abs(fy), 1.0)
+        if np.any(np.abs(pl[:, 3]) > rel_tol * scale):
+            raise StereoError('left camera info: P[:, 3] must be 0 (the left camera is the '
+                              f'reference), got {pl[:, 3].tolist()}')
+        if not np.allclose(pl[1:], pr[1:], rtol=0.0, atol=rel_tol * scale) \
+                or abs(pl[0, 0] - pr[0, 0]) > rel_tol * scale or abs(pr[0, 1] - pl[0, 1]) > \
+                rel_tol * scale:
+            raise StereoError('camera infos are not a rectified pair: P rows 2 and 3 and fx '
+                              'must be the same in both')
+        if not pr[0, 3] < 0.0:
+            raise StereoError(f'right camera info: P Tx = {pr[0, 3]:g} must be < 0 '
+                              '(Tx = -fx * baseline, right of the left camera)')
+        return StereoCameras(pl.copy(), pr.copy())
+
+    @property
+    def k_left(self) -> NDArray[np.float64]:
+        """Return the left camera matrix (3x3)."""
+        return self.p_left[:, :3].copy()
+
+    @property
+    def k_right(self) -> NDArray[np.float64]:
+        """Return the right camera matrix (3x3)."""
+        return self.p_right[:, :3].copy()
+
+    @property
+    def baseline_m(self) -> float:
+        """Return the baseline, -Tx / fx (m)."""
+        return float(-self.p_right[0, 3] / self.p_right[0, 0])
+
+    def disparity_offset_px(self) -> float:
+        """Return u_l - u_r of a point at infinity (cx_l - cx_r)."""
+        return float(self.p_left[0, 2] - self.p_right[0, 2])
+
+    def depth_m(self, disparity_px: float) -> float:
+        """Return the depth of a disparity u_l - u_r (m; inf at no disparity)."""
+        d = disparity_px - self.disparity_offset_px()
+        return float(-self.p_right[0, 3] / d) if d > 0.0 else math.inf
+
+    def disparity_px(self, depth_m: float) -> float:
+        """Return the disparity u_l - u_r of a point at depth_m."""
+        return float(-self.p_right[0, 3] / depth_m + self.disparity_offset_px())
+
+    def left_ray_point(self, uv_px: Sequence[float], depth_m: float) -> NDArray[np.float64]:
+        """Return the point at depth_m on the left camera's ray through uv_px."""
+        k = self.p_left[:, :3]
+        y = (uv_px[1] - k[1, 2]) / k[1, 1] * depth_m
+        x = (uv_px[0] - k[0, 2] - k[0, 1] * y / depth_m) / k[0, 0] * depth_m
+        return np.array([x, y, depth_m])
+
+    def project(self, eye: str, xyz_m: ArrayLike) -> NDArray[np.float64]:
+        """Return the pixel (u, v) of a left-frame point in one eye."""
+        p = self.p_left if eye == 'left' else self.p_right
+        h = p @ np.append(np.asarray(xyz_m, dtype=np.float64), 1.0)
+        return h[:2] / h[2]
+
+
+@dataclass(frozen=True)
+class BandView:
+    """One eye's view of the band, in its ideal (rectified) image."""
+
+    centre_px: tuple[float, float]
+    direction: tuple[float, float]           # unit, toward the tip
+    caps_px: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+
+@dataclass(frozen=True)
+class StereoConfig:
+    """The triangulation's noise model and degeneracy threshold."""
+
+    point_sigma_px: float = 0.3
+    line_sigma_px: float = 0.1
+    min_epipolar_angle_deg: float = 10.0
+
+
+@dataclass(frozen=True)
+class StereoBand:
+    """
+    The band in 3D from a pair (left optical frame).
+
+    xyz_m: the centre; axis: unit direction toward the tip; disparity_px: the fused
+    disparity at the centre; epipolar_angle_deg: the left line's angle to the image rows;
+    axis_from_ends: the axis came from the fallback (line along the epipolar direction).
+    """
+
+    xyz_m: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    disparity_px: float
+    epipolar_angle_deg: float
+    axis_from_ends: bool
+
+
+def image_line(point_px: Sequence[float], direction: Sequence[float]) -> NDArray[np.float64]:
+    """Return the homogeneous line (a, b, c) through a point along a direction."""
+    p = np.array([float(point_px[0]), float(point_px[1]), 1.0])
+    q = np.array([float(point_px[0]) + float(direction[0]),
+                  float(point_px[1]) + float(direction[1]), 1.0])
+    return np.cross(p, q)
+
+
+def line_plane(p: NDArray[np.float64], line: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the plane (4-vector) through a camera's centre and an image line: P^T l."""
+    return p.T @ line
+
+
+def plane_intersection(a: NDArray[np.float64], b: NDArray[np.float64],
+                       near: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                           NDArray[np.float64]]:
+    """
+    Return the line shared by two planes: its point nearest `near` and its unit direction.
+
+    :raises ValueError: parallel planes.
+    """
+    na, nb = a[:3], b[:3]
+    d = np.cross(na, nb)
+    n = float(np.linalg.norm(d))
+    if n == 0.0:
+        raise ValueError('parallel planes have no single line in common')
+    d = d / n
+    # The point on both planes nearest `near`: planes' equations plus the step along d.
+    m = np.stack([na, nb, d])
+    rhs = np.array([-a[3], -b[3], float(d @ near)])
+    return np.linalg.solve(m, rhs), d
+
+
+def _epipolar_angle_deg(direction: Sequence[float]) -> float:
+    """Return a direction's angle to the image rows, [0, 90] degrees."""
+    return math.degrees(math.atan2(abs(float(direction[1])), abs(float(direction[0]))))
+
+
+def _line_u_at_row(view: BandView, v_px: float) -> float | None:
+    """Return the u where a view's line crosses row v (None: the line is a row)."""
+    dy = float(view.direction[1])
+    if abs(dy) < 1e-12:
+        return None
+    t = (v_px - view.centre_px[1]) / dy
+    return float(view.centre_px[0] + t * view.direction[0])
+
+
+def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
+                     config: StereoConfig = StereoConfig()) -> StereoBand:
+    """
+    Triangulate the band's centre and the shaft's axis from a rectified pair's two views.
+
+    :raises ValueError: a non-positive disparity (the band at or beyond infinity).
+    """
+    theta = _epipolar_angle_deg(left.direction)
+    sin_t = math.sin(math.radians(theta))
+    u_l, v_l = left.centre_px
+    # The points' disparity, and the lines' at the left centre's row.
+    d_point = float(u_l - right.centre_px[0])
+    weights = [1.0 / config.point_sigma_px ** 2]
+    values = [d_point]
+    u_line = _line_u_at_row(right, v_l)
+    if u_line is not None and sin_t > 0.0:
+        weights.append((sin_t / config.line_sigma_px) ** 2)
+        values.append(float(u_l - u_line))
+    disparity = float(np.dot(weights, values) / np.sum(weights))
+    depth = cams.depth_m(disparity)
+    if not math.isfinite(depth):
+        raise ValueError(f"disparity {disparity:.3f} px is not beyond the pair's offset "
+                         f'({cams.disparity_offset_px():.3f} px): no depth')
+    centre = cams.left_ray_point(left.centre_px, depth)
+    from_ends = theta < config.min_epipolar_angle_deg
+    axis = None
+    if not from_ends:
+        pl = line_plane(cams.p_left, image_line(left.centre_px, left.direction))
+        pr = line_plane(cams.p_right, image_line(right.centre_px, right.direction))
+        try:
+            _, axis = plane_intersection(pl, pr, centre)
+        except ValueError:
+            from_ends = True
+    if axis is None and left.caps_px is not None and right.caps_px is not None:
+        ends = []
+        for cl, cr in zip(left.caps_px, right.caps_px):
+            z = cams.depth_m(float(cl[0] - cr[0]))
+            if math.isfinite(z):
+                ends.append(cams.left_ray_point(cl, z))
+        if len(ends) == 2 and np.linalg.norm(ends[1] - ends[0]) > 0.0:
+            axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+    if axis is None:
+        # No end points: the left line's direction at constant depth (tilt unknown).
+        step = cams.left_ray_point((u_l + left.direction[0], v_l + left.direction[1]), depth)
+        axis = (step - centre) / np.linalg.norm(step - centre)
+    # Toward the tip: the axis's image in the left eye goes the left direction's way.
+    img = cams.project('left', centre + 1e-3 * depth * axis) - np.array([u_l, v_l])
+    if float(img @ np.asarray(left.direction, dtype=np.float64)) < 0.0:
+        axis = -axis
+    return StereoBand(xyz_m=(float(centre[0]), float(centre[1]), float(centre[2])),
+                      axis=(float(axis[0]), float(axis[1]), float(axis[2])),
+                      disparity_px=disparity, epipolar_angle_deg=theta,
+                      axis_from_ends=from_ends)
+
+
+def axis_to_quat_wxyz(axis: Sequence[float]) -> tuple[float, float, float, float]:
+    """
+    Return an orientation whose x axis is the given direction (the marker site's convention).
+
+    The roll about the shaft is not observable (the band is a cylinder): y is taken
+    perpendicular to x and to the optical z axis (y = z_optical x x, normalised; the optical
+    y axis when x is along z), z = x x y.
+    """
+    x = np.asarray(axis, dtype=np.float64)
+    x = x / np.linalg.norm(x)
+    y = np.cross([0.0, 0.0, 1.0], x)
+    if np.linalg.norm(y) < 1e-9:
+        y = np.array([0.0, 1.0, 0.0])
+    y = y / np.linalg.norm(y)
+    z = np.cross(x, y)
+    return matrix_to_quat_wxyz(np.stack([x, y, z], axis=1))
