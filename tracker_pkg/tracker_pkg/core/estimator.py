@@ -34,12 +34,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 from tracker_pkg.core.motion_filter import (FilterConfig, FilterEstimate, LOST, MotionFilter,
                                             PREDICTED, rts_smooth, TRACKED)
 from tracker_pkg.core.tracker import Expectation, Tracker, TrackResult
+
+if TYPE_CHECKING:  # the protocol is only an annotation here
+    from tracker_pkg.core.tracker import HsvSource
 
 # Variance given to the rotations about the optical x and y axes: the tracker does not
 # measure them (rad^2; large means unknown to a consumer of PoseWithCovariance).
@@ -153,8 +157,18 @@ class Estimator:
         self.tracker.expect(Expectation((float(x[0, 0]), float(x[1, 0])), radius,
                                         self._area_px, c.area_factor, ideal=True))
 
-    def step(self, t_ns: int, rgb: NDArray[np.uint8]) -> Estimate:
-        """Track one frame stamped t_ns and return its Estimate."""
+    def step(self, t_ns: int, rgb: NDArray[np.uint8], hsv: HsvSource | None = None
+             ) -> Estimate:
+        """
+        Track one frame stamped t_ns and return its Estimate.
+
+        :param hsv: the frame's HSV regions shared with other instruments' trackers.
+        """
+        self.prepare(t_ns)
+        return self.finish(t_ns, rgb, hsv)
+
+    def prepare(self, t_ns: int) -> None:
+        """Set the tracker's gate for the frame stamped t_ns (the first half of step)."""
         c = self.config
         f = self.filter
         if self.faithful:
@@ -169,7 +183,24 @@ class Estimator:
                                             c.reacquire_area_factor, ideal=True))
         else:
             self.tracker.expect(None)
-        raw = self.tracker.track(rgb)
+
+    def finish(self, t_ns: int, rgb: NDArray[np.uint8], hsv: HsvSource | None = None
+               ) -> Estimate:
+        """Track the frame after prepare(t_ns) and return its Estimate (step's second half)."""
+        raw = self.tracker.track(rgb) if hsv is None else self.tracker.track(rgb, hsv)
+        return self.update(t_ns, rgb, raw)
+
+    def update(self, t_ns: int, rgb: NDArray[np.uint8], raw: TrackResult,
+               occluded: str = '') -> Estimate:
+        """
+        Judge and fuse the tracker's result for the frame (finish without the tracking).
+
+        :param occluded: why the measurement is hidden in part by something the estimator
+            cannot see alone (another instrument in front of it): refused like a band
+            partly hidden, with this reason. Empty: the usual rules only.
+        """
+        c = self.config
+        f = self.filter
         z = None
         reason = ''
         sigma_scale = 1.0
@@ -198,6 +229,8 @@ class Estimator:
                 # Part of the band is hidden (in front of it, not the border): its centroid
                 # slides toward the visible part; coast on the motion until it is whole again.
                 z, reason = None, 'occluded: the band is smaller than its size model'
+            elif occluded and f.active:
+                z, reason = None, f'occluded: {occluded}'
         was_active = f.active
         if z is not None and not was_active and self._area_px > 0.0:
             reason = self._reacquire_refusal(t_ns, raw)
@@ -239,6 +272,36 @@ class Estimator:
             # Never keep searching around a refused blob.
             self.tracker.forget_search_box()
         return self._answer(t_ns, raw, est, accepted, reason, z)
+
+    def drop_track(self, last: Estimate, reason: str) -> Estimate:
+        """
+        End the track on the frame just stepped: its answer becomes lost (no pose).
+
+        For what the estimator cannot see alone, e.g. another instrument's body in front of
+        where this band is predicted (core/instruments.py). The filter is reset as for a band
+        out of view; the size model and where the band was last seen stay, so that its return
+        is re-acquired by the usual rules.
+
+        :param last: the Estimate step() returned for this frame.
+        """
+        f = self.filter
+        f.reset()
+        est = FilterEstimate(status=LOST, t_ns=last.t_ns, nis=last.filtered.nis)
+        if f.keep_history and f.history:
+            f.history[-1] = replace(f.history[-1], x=np.empty(0), p=np.empty(0),
+                                    x_pred=np.empty(0), p_pred=np.empty(0), estimate=est)
+        self.tracker.forget_search_box()
+        self._tentative = None
+        e = Estimate(t_ns=last.t_ns, raw=last.raw, filtered=est, status=LOST, confidence=0.0,
+                     accepted=False, refused_reason=reason)
+        if self.keep_history and self._steps and self._steps[-1] is last:
+            self._steps[-1] = e
+        return e
+
+    @property
+    def area_model_px(self) -> float:
+        """Return the band's running area (px; 0 before the first full band)."""
+        return self._area_px
 
     def _ideal(self, uv: tuple[float, float]) -> tuple[float, float]:
         """Return an image point in the ideal image (itself without a lens distortion)."""

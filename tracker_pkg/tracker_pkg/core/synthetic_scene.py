@@ -8,6 +8,7 @@ the band's centre in pixels and the in-image angle of the shaft toward the tip.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -50,8 +51,28 @@ def _fill_strip(img: NDArray[np.uint8], p0: NDArray, p1: NDArray, normal: NDArra
 
 def render_scene(scene: SyntheticScene) -> NDArray[np.uint8]:
     """Draw a scene and return the RGB image (height, width, 3)."""
-    img = np.empty((scene.height, scene.width, 3), np.uint8)
-    img[:] = scene.background_rgb
+    return render_scenes([scene])
+
+
+def render_scenes(scenes: Sequence[SyntheticScene]) -> NDArray[np.uint8]:
+    """
+    Draw several instruments into one image, each later one in front of the earlier ones.
+
+    The image size, background and noise are the first scene's.
+    """
+    first = scenes[0]
+    img = np.empty((first.height, first.width, 3), np.uint8)
+    img[:] = first.background_rgb
+    for scene in scenes:
+        _draw_instrument(img, scene)
+    if first.noise_std > 0.0:
+        rng = np.random.default_rng(first.seed)
+        noisy = img.astype(np.float32) + rng.normal(0.0, first.noise_std, img.shape)
+        img = np.clip(noisy, 0, 255).astype(np.uint8)
+    return img
+
+
+def _draw_instrument(img: NDArray[np.uint8], scene: SyntheticScene) -> None:
     u = np.array(ig.angle_deg_to_direction(scene.angle_deg))
     n = np.array([-u[1], u[0]])
     c = np.asarray(scene.center_px, dtype=np.float64)
@@ -62,8 +83,3 @@ def render_scene(scene: SyntheticScene) -> NDArray[np.uint8]:
     _fill_strip(img, far, shaft_end, n, hw, SHAFT_RGB)
     _fill_strip(img, shaft_end, shaft_end + u * scene.wrist_length_px, n, hw * 0.9, WRIST_RGB)
     _fill_strip(img, c - u * half_band, c + u * half_band, n, hw, scene.band_rgb)
-    if scene.noise_std > 0.0:
-        rng = np.random.default_rng(scene.seed)
-        noisy = img.astype(np.float32) + rng.normal(0.0, scene.noise_std, img.shape)
-        img = np.clip(noisy, 0, 255).astype(np.uint8)
-    return img

@@ -1,0 +1,319 @@
+"""
+Several instruments in one frame: one Estimator per instrument, one HSV conversion, identities.
+
+Each instrument is found by its own band colour (colour first: a blob of one colour is only
+ever a candidate of its own instrument, and the colour windows may not overlap,
+`check_distinct_colours`), then by continuity (each instrument's own gate, filter and
+re-acquisition rules, `core/estimator.py`). What one instrument's estimator cannot know alone
+is decided here: when its band is not seen and its prediction lies on another instrument's
+body found in the same frame (the other passes in front of it), it is reported lost (no
+pose) at once instead of coasting on a prediction for a band that is hidden.
+
+The frame is converted to HSV once for all instruments (`FrameHsv`): the regions the trackers
+will search first are converted together (one union box where they overlap, the full frame
+when any tracker searches it), and every later request is a view of what was converted.
+
+With one instrument `InstrumentSet.step` is exactly `Estimator.step` (no shared frame, no
+occlusion rule): the one-instrument behaviour and speed are those of the Estimator alone.
+
+Pure numpy/OpenCV; no ROS.
+"""
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from tracker_pkg.core.estimator import Estimate, Estimator, PREDICTED
+from tracker_pkg.core.segmentation import HsvRange, rgb_to_hsv
+from tracker_pkg.core.tracker import TrackResult
+
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1 (x1, y1 excluded)
+
+# A band colour other than the shipped green gets a hue window of +-BAND_HUE_HALF_WIDTH
+# (OpenCV units) around its hue and saturation / value floors at these fractions of its own
+# (the same rule the pipeline applies to a scenario's band colour).
+BAND_HUE_HALF_WIDTH = 12
+BAND_S_MIN_FRACTION = 0.6
+BAND_V_MIN_FRACTION = 0.2
+
+
+def band_hsv_for_rgb(band_rgb: Sequence[float]) -> HsvRange:
+    """
+    Return the HSV window (OpenCV units) of a band colour given as linear RGB in [0, 1].
+
+    :raises ValueError: the colour is too grey (saturation < 0.3) to be told apart by hue.
+    """
+    rgb = tuple(float(c) for c in band_rgb)
+    hue, saturation, value = colorsys.rgb_to_hsv(*rgb)
+    if saturation < 0.3:
+        raise ValueError(f'band colour {list(rgb)} is too grey to track by hue')
+    h = round(hue * 180.0) % 180
+    return HsvRange((h - BAND_HUE_HALF_WIDTH) % 180, (h + BAND_HUE_HALF_WIDTH) % 180,
+                    int(round(BAND_S_MIN_FRACTION * saturation * 255.0)), 255,
+                    int(round(BAND_V_MIN_FRACTION * value * 255.0)), 255)
+
+
+def _hue_set(r: HsvRange) -> set[int]:
+    if r.wraps:
+        return set(range(r.h_min, 180)) | set(range(0, r.h_max + 1))
+    return set(range(r.h_min, r.h_max + 1))
+
+
+def hsv_ranges_overlap(a: HsvRange, b: HsvRange) -> bool:
+    """Return whether some HSV colour lies in both windows (hue ranges may wrap)."""
+    return (bool(_hue_set(a) & _hue_set(b)) and a.s_min <= b.s_max and b.s_min <= a.s_max
+            and a.v_min <= b.v_max and b.v_min <= a.v_max)
+
+
+def check_distinct_colours(ranges: Sequence[tuple[str, HsvRange]]) -> tuple[str, str] | None:
+    """Return the first two names whose colour windows overlap (None: all distinct)."""
+    for i, (name_a, a) in enumerate(ranges):
+        for name_b, b in ranges[i + 1:]:
+            if hsv_ranges_overlap(a, b):
+                return name_a, name_b
+    return None
+
+
+def _union(a: Box, b: Box) -> Box:
+    return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
+
+
+def _overlap(a: Box, b: Box) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def merge_boxes(boxes: Sequence[Box]) -> list[Box]:
+    """Return the boxes with every overlapping group replaced by its bounding box."""
+    out = list(boxes)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                if _overlap(out[i], out[j]):
+                    out[i] = _union(out[i], out.pop(j))
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
+class FrameHsv:
+    """
+    One frame's HSV, converted once for every tracker of the frame.
+
+    `prepare` converts the regions the trackers will search; `region` returns a view of a
+    converted region that holds the request, and converts (and keeps) the request otherwise.
+    HSV is per pixel, so a view of a larger conversion equals the region's own conversion.
+    """
+
+    def __init__(self, rgb: NDArray[np.uint8]) -> None:
+        """Hold the frame; nothing is converted yet."""
+        self.rgb = rgb
+        self.height, self.width = rgb.shape[:2]
+        self._parts: list[tuple[Box, NDArray[np.uint8]]] = []
+        self.conversions = 0
+        self.converted_px = 0
+
+    def _convert(self, box: Box) -> NDArray[np.uint8]:
+        x0, y0, x1, y1 = box
+        hsv = rgb_to_hsv(self.rgb[y0:y1, x0:x1])
+        self.conversions += 1
+        self.converted_px += (x1 - x0) * (y1 - y0)
+        if box == (0, 0, self.width, self.height):
+            self._parts = []  # every later request is a view of the full frame
+        self._parts.append((box, hsv))
+        return hsv
+
+    def prepare(self, regions: Sequence[Box | None]) -> None:
+        """Convert the regions trackers will search (None: the full frame), overlaps once."""
+        if not regions:
+            return
+        if any(r is None for r in regions):
+            self._convert((0, 0, self.width, self.height))
+            return
+        for box in merge_boxes([r for r in regions if r is not None]):
+            if not self._find(box):
+                self._convert(box)
+
+    def _find(self, box: Box) -> NDArray[np.uint8] | None:
+        x0, y0, x1, y1 = box
+        for (px0, py0, px1, py1), hsv in self._parts:
+            if px0 <= x0 and py0 <= y0 and x1 <= px1 and y1 <= py1:
+                return hsv[y0 - py0:y1 - py0, x0 - px0:x1 - px0]
+        return None
+
+    def region(self, x0: int, y0: int, x1: int, y1: int) -> NDArray[np.uint8]:
+        """Return the HSV of rgb[y0:y1, x0:x1] (a view when already converted)."""
+        box = (x0, y0, x1, y1)
+        found = self._find(box)
+        return found if found is not None else self._convert(box)
+
+
+@dataclass(frozen=True)
+class OcclusionConfig:
+    """
+    How far another instrument's body reaches, in its band's measured sizes.
+
+    The body is a strip along the other band's axis: backwards over the whole shaft (to the
+    image border), forwards tip_lengths band lengths (the wrist and the jaws). A band partly
+    under it (any point of the band's rectangle within touch_half_widths band widths of the
+    axis) is measured with a biased centre when it is the farther of the two; a band not seen
+    at all whose prediction lies within hidden_half_widths band widths is behind it (of two
+    the one that lost more of its own area is behind, and a band with at least whole_share of
+    its running area is whole, hidden nowhere).
+    """
+
+    tip_lengths: float = 2.5
+    touch_half_widths: float = 0.75
+    hidden_half_widths: float = 1.5
+    whole_share: float = 0.92
+
+
+def _band_size_px(raw: TrackResult) -> tuple[float, float] | None:
+    """Return the (length, width) of a found band's minimum-area rectangle."""
+    if raw.band_corners_px is None:
+        return None
+    c = np.asarray(raw.band_corners_px, dtype=np.float64)
+    e1 = float(np.hypot(*(c[1] - c[0])))
+    e2 = float(np.hypot(*(c[2] - c[1])))
+    return max(e1, e2), min(e1, e2)
+
+
+def body_contains(raw: TrackResult, points_px: NDArray[np.float64] | Sequence[float],
+                  half_widths: float = OcclusionConfig.hidden_half_widths,
+                  tip_lengths: float = OcclusionConfig.tip_lengths) -> bool:
+    """
+    Return whether a point (or any of N points, (N, 2)) lies on a found instrument's body.
+
+    The body: the strip along the band's axis, half_widths band widths either side, from the
+    image border behind the band (the shaft) to tip_lengths band lengths ahead of its centre.
+    """
+    if not raw.found or raw.band_centroid_px is None or raw.direction is None:
+        return False
+    size = _band_size_px(raw)
+    if size is None:
+        return False
+    length_px, width_px = size
+    p = np.asarray(points_px, dtype=np.float64).reshape(-1, 2) - np.asarray(
+        raw.band_centroid_px, dtype=np.float64)
+    dx, dy = raw.direction
+    along = p[:, 0] * dx + p[:, 1] * dy
+    across = np.abs(-p[:, 0] * dy + p[:, 1] * dx)
+    return bool(np.any((along <= tip_lengths * length_px) & (across <= half_widths * width_px)))
+
+
+def band_points_px(raw: TrackResult) -> NDArray[np.float64] | None:
+    """Return points over a found band's rectangle: 5 along its length, 3 across (15, 2)."""
+    if raw.band_corners_px is None:
+        return None
+    c = np.asarray(raw.band_corners_px, dtype=np.float64)
+    a, b, d = c[0], c[1] - c[0], c[3] - c[0]
+    s = np.linspace(0.0, 1.0, 5)
+    t = np.linspace(0.0, 1.0, 3)
+    if float(b @ b) < float(d @ d):
+        s, t = t, s
+    return np.array([a + i * b + j * d for i in s for j in t])
+
+
+@dataclass(frozen=True)
+class InstrumentEstimate:
+    """One instrument's answer for a frame."""
+
+    name: str
+    estimate: Estimate
+
+
+class InstrumentSet:
+    """Track several instruments in the same frames, each by its own Estimator."""
+
+    def __init__(self, estimators: Sequence[tuple[str, Estimator]],
+                 occlusion: OcclusionConfig = OcclusionConfig()) -> None:
+        """Hold (name, estimator) pairs, in the order given; names must be distinct."""
+        if not estimators:
+            raise ValueError('no instrument to track')
+        names = [n for n, _ in estimators]
+        if len(set(names)) != len(names):
+            raise ValueError(f'instrument names repeat: {names}')
+        self.names = tuple(names)
+        self.estimators = tuple(e for _, e in estimators)
+        self.occlusion = occlusion
+        self.last_hsv_conversions = 0
+
+    def __len__(self) -> int:
+        """Return the number of instruments."""
+        return len(self.estimators)
+
+    def _share(self, i: int, raw: TrackResult) -> float:
+        """Return the found band's area over its own running area (1 before a model)."""
+        model = self.estimators[i].area_model_px
+        return raw.band_area_px / model if model > 0.0 else 1.0
+
+    def _behind(self, i: int, raw_i: TrackResult, j: int, raw_j: TrackResult) -> bool:
+        """
+        Return whether found band i is partly hidden by instrument j (found, touching it).
+
+        Where two instruments overlap only the front one is seen, so the hidden band is the
+        one that lost part of its area; two whole bands merely touch. (The bands' depths are
+        no help: a band partly hidden is measured too wide or too narrow.)
+        """
+        share_i = self._share(i, raw_i)
+        return share_i < self.occlusion.whole_share and share_i < self._share(j, raw_j)
+
+    def _occluder(self, i: int, raws: Sequence[TrackResult]) -> str:
+        """Return the name of a found instrument in front of found band i (empty: none)."""
+        raw = raws[i]
+        # A whole band is hidden nowhere (the common case: no geometry to test).
+        if not raw.found or self._share(i, raw) >= self.occlusion.whole_share:
+            return ''
+        points = band_points_px(raw)
+        if points is None:
+            return ''
+        c = self.occlusion
+        for j, other in enumerate(raws):
+            if j != i and body_contains(other, points, c.touch_half_widths, c.tip_lengths) \
+                    and self._behind(i, raw, j, other):
+                return self.names[j]
+        return ''
+
+    def step(self, t_ns: int, rgb: NDArray[np.uint8]) -> list[InstrumentEstimate]:
+        """Track every instrument in one frame stamped t_ns."""
+        if len(self.estimators) == 1:
+            return [InstrumentEstimate(self.names[0], self.estimators[0].step(t_ns, rgb))]
+        hsv = FrameHsv(rgb)
+        for e in self.estimators:
+            e.prepare(t_ns)
+        h, w = rgb.shape[:2]
+        hsv.prepare([e.tracker.search_region(h, w) for e in self.estimators])
+        raws = [e.tracker.track(rgb, hsv) for e in self.estimators]
+        self.last_hsv_conversions = hsv.conversions
+        out = []
+        for i, (e, raw) in enumerate(zip(self.estimators, raws)):
+            front = self._occluder(i, raws)
+            out.append(e.update(t_ns, rgb, raw, f'{front} in front of it' if front else ''))
+        c = self.occlusion
+        for i, est in enumerate(out):
+            if est.status != PREDICTED or est.raw.found or est.pose_uv_angle is None:
+                continue
+            point = est.pose_uv_angle[:2]
+            for j, other in enumerate(raws):
+                if j != i and body_contains(other, point, c.hidden_half_widths, c.tip_lengths):
+                    out[i] = self.estimators[i].drop_track(
+                        est, f'hidden: {self.names[j]} in front of the predicted band')
+                    break
+        return [InstrumentEstimate(n, e) for n, e in zip(self.names, out)]
+
+    def reset(self) -> None:
+        """Forget every instrument's state."""
+        for e in self.estimators:
+            e.reset()
+
+
+__all__ = ['band_hsv_for_rgb', 'band_points_px', 'body_contains', 'check_distinct_colours',
+           'FrameHsv',
+           'hsv_ranges_overlap', 'InstrumentEstimate', 'InstrumentSet', 'merge_boxes',
+           'OcclusionConfig']
