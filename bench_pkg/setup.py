@@ -28,6 +28,7 @@ setup(
             'bench_recorder = bench_pkg.recorder:main',
             'bench_score = bench_pkg.score:main',
             'bench_network = bench_pkg.network:main',
+            'bench_jpeg = bench_pkg.jpeg_cost:main',
             'mutation_check = bench_pkg.mutation_check:main',
         ],
     },
