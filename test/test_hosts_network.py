@@ -16,9 +16,11 @@ from xml.etree import ElementTree
 
 import pytest
 from validation_pkg.errors import PipelineError
-from validation_pkg.pipeline.hosts import (LinkCondition, loss_bytecode, missing_requirements,
-                                           VirtualHosts)
-from validation_pkg.pipeline.network_run import add_network_arguments, link_condition
+from validation_pkg.pipeline.hosts import (ETHERNET_MTU_BYTES, JUMBO_MTU_BYTES, LinkCondition,
+                                           loss_bytecode, missing_requirements, VirtualHosts)
+from validation_pkg.pipeline.network_run import (add_network_arguments, JUMBO_PROFILE_FILE,
+                                                 link_condition, NETWORK_PROFILE_FILE,
+                                                 NetworkSetup)
 
 ROOT = Path(__file__).resolve().parents[1]
 NEEDS_ROOT = pytest.mark.skipif(missing_requirements() is not None,
@@ -128,6 +130,39 @@ def test_link_options_checked():
     assert c.rate_mbit == 100.0 and c.describe() == '100 Mbit/s cap'
 
 
+def test_jumbo_option_chooses_the_jumbo_profile_and_cables():
+    parser = argparse.ArgumentParser()
+    add_network_arguments(parser)
+    with pytest.raises(PipelineError, match='--jumbo needs --network or --hosts'):
+        NetworkSetup(parser.parse_args(['--jumbo']), Path)
+    local = Path('local.xml')
+    for argv, profile, mtu in ((['--network'], NETWORK_PROFILE_FILE, None),
+                               (['--network', '--jumbo'], JUMBO_PROFILE_FILE, None),
+                               (['--hosts'], NETWORK_PROFILE_FILE, ETHERNET_MTU_BYTES),
+                               (['--hosts', '--jumbo'], JUMBO_PROFILE_FILE, JUMBO_MTU_BYTES)):
+        setup = NetworkSetup(parser.parse_args(argv), Path)
+        assert setup.profile(lambda: local) == Path(profile), argv
+        assert (setup.hosts.mtu_bytes if setup.hosts else None) == mtu, argv
+    assert NetworkSetup(parser.parse_args([]), Path).profile(lambda: local) == local
+    with pytest.raises(PipelineError, match='MTU 9001'):
+        VirtualHosts(['camera'], mtu_bytes=9001)
+
+
+@NEEDS_ROOT
+def test_jumbo_cables_carry_a_jumbo_datagram_in_one_frame():
+    # 100 datagrams of 8972 bytes (the jumbo profile's): one frame each on MTU 9000 cables,
+    # 7 IP fragments each on Ethernet's (plus a few ARP and IPv6 packets on either).
+    frames = {}
+    for mtu in (JUMBO_MTU_BYTES, ETHERNET_MTU_BYTES):
+        with VirtualHosts(['camera', 'tracker'], mtu_bytes=mtu) as hosts:
+            n, nbytes = _send_and_count(hosts, 'camera', 'tracker', hosts.address('tracker'),
+                                        100, JUMBO_MTU_BYTES - 28, 0.001)
+            assert (n, nbytes) == (100, 100 * (JUMBO_MTU_BYTES - 28)), mtu
+            frames[mtu] = hosts.link_counters()['tracker']['sent_packets']
+    assert 100 <= frames[JUMBO_MTU_BYTES] <= 120
+    assert 700 <= frames[ETHERNET_MTU_BYTES] <= 720
+
+
 @NEEDS_ROOT
 def test_hosts_reach_each_other_unicast_and_multicast():
     with VirtualHosts(['camera', 'tracker', 'recorder']) as hosts:
@@ -199,6 +234,11 @@ def test_launch_file_network_argument(monkeypatch):
     reliable = {a.kwargs['name'] for a in actions if type(a).__name__ == 'Node'
                 and a.kwargs['parameters'][-1].get('image_reliable')}
     assert reliable == {'sim_node', 'tracker_node'}
+    actions, _ = agreement._run_launch_file(monkeypatch, network='jumbo')
+    env = dict(a.args for a in actions if type(a).__name__ == 'SetEnvironmentVariable')
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).name == \
+        'fastdds_network_jumbo_profile.xml'
     actions, _ = agreement._run_launch_file(monkeypatch, network='false')
     assert not [a for a in actions if type(a).__name__ == 'SetEnvironmentVariable']
 
@@ -213,3 +253,23 @@ def test_network_profile_is_udp_only_with_large_buffers():
     for tag in ('sendBufferSize', 'receiveBufferSize'):
         # Four 900 KB images in flight; the kernel's rmem_max/wmem_max here is 4 MiB.
         assert int(root.find(f'.//f:{tag}', ns).text) >= 4 * 640 * 480 * 3
+
+
+def test_jumbo_profile_is_the_network_profile_with_jumbo_datagrams():
+    ns = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    config = ROOT / 'validation_pkg' / 'config'
+    trees = {}
+    for name in ('fastdds_network_profile.xml', 'fastdds_network_jumbo_profile.xml'):
+        root = ElementTree.parse(config / name).getroot()
+        size = root.find('.//f:maxMessageSize', ns)
+        trees[name] = int(size.text)
+        size.text = ''
+        for node in root.iter():  # the transport's id differs by name only
+            if node.tag.endswith('transport_id'):
+                node.text = ''
+        trees[name, 'rest'] = ElementTree.tostring(root)
+    # one Ethernet frame, one jumbo frame, less the IP and UDP headers
+    assert trees['fastdds_network_profile.xml'] <= ETHERNET_MTU_BYTES - 28
+    assert trees['fastdds_network_jumbo_profile.xml'] == JUMBO_MTU_BYTES - 28
+    assert trees['fastdds_network_profile.xml', 'rest'] == \
+        trees['fastdds_network_jumbo_profile.xml', 'rest']

@@ -73,7 +73,7 @@ def hosts_run(tmp_path_factory):
 def test_every_frame_crosses_the_bridge_tracked_and_recorded(hosts_run):
     out, proc, output = hosts_run
     assert proc.returncode == 0, output[-3000:]
-    assert 'hosts camera, tracker, recorder on a bridge (clean link)' in output
+    assert 'hosts camera, tracker, recorder on a bridge (clean link, MTU 1500)' in output
     run = json.loads((out / 'run.json').read_text())
     images = run['images']
     assert images['published'] == DURATION_S * 30

@@ -19,9 +19,10 @@ and link.json:
   duration (frames / 30 Hz), and the packets the cable dropped and the datagrams the hosts'
   sockets dropped (every loss counted).
 
-Compressed runs leave out the band's raw visibility mask (`--no-marker-mask`: 74 Mbit/s of
-reliable mono8 images, more than the JPEG images themselves). A delay needs `netem`; where the
-kernel has none the condition is reported as not measured with the reason. Run
+Compressed runs keep the band's visibility mask, which follows the camera's transport (PNG,
+about 2 KB a frame instead of 300 KB of raw mono8). Raw runs cross jumbo-frame cables (MTU
+9000 and the jumbo profile), and the clean link once more at MTU 1500. A delay needs `netem`;
+where the kernel has none the condition is reported as not measured with the reason. Run
 ``bench_network --help``; `run_bench` calls `measure_network`.
 """
 from __future__ import annotations
@@ -39,11 +40,13 @@ from bag_pkg.reader import BagReader
 from bench_pkg.report import bench_main, BenchError
 from common_pkg.contract import (CLOCK_TOPIC, ECM_JS_TOPIC, IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC,
                                  PSM_JS_TOPIC, TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC)
+from common_pkg.output_files import write_text_atomic
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from validation_pkg.pipeline.hosts import LinkCondition, missing_requirements
+from validation_pkg.pipeline.hosts import (ETHERNET_MTU_BYTES, JUMBO_MTU_BYTES, LinkCondition,
+                                           missing_requirements)
 
 TRANSPORTS = ('raw', 'compressed')
 CONDITIONS = (
@@ -53,6 +56,8 @@ CONDITIONS = (
     LinkCondition('cap_100mbit', rate_mbit=100.0),
     LinkCondition('delay_1ms', delay_ms=1.0, jitter_ms=0.5),
 )
+# The raw clean link once more with Ethernet's MTU and the default network profile.
+MTU1500_RUN = 'raw_clean_mtu1500'
 
 
 def _stamp_ns(header: Any) -> int:
@@ -150,16 +155,13 @@ def condition_arguments(c: LinkCondition) -> list[str]:
 
 
 def run_one(out_dir: Path, duration_s: float, hosts: bool, condition: LinkCondition,
-            timeout_s: float, transport: str = 'raw') -> dict[str, Any]:
+            timeout_s: float, transport: str = 'raw', jumbo: bool = False) -> dict[str, Any]:
     """Run the pipeline once; return its figures, or why it was not measured."""
     cmd = [sys.executable, '-m', 'validation_pkg.pipeline.pipeline_cli', '--duration',
            str(duration_s), '--out', str(out_dir), '--quiet', '--no-score', '--min-frames', '0',
            '--timeout', str(timeout_s), '--image-transport', transport]
     if hosts:
-        cmd += ['--hosts', *condition_arguments(condition)]
-    if transport == 'compressed':
-        # The constrained-link set-up: without the raw visibility mask (74 Mbit/s, reliable).
-        cmd += ['--no-marker-mask']
+        cmd += ['--hosts', *condition_arguments(condition)] + (['--jumbo'] if jumbo else [])
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     try:
@@ -185,7 +187,11 @@ def measure_network(workdir: Path, duration_s: float = 5.0,
     """
     Return the figures of a one-host run and of each condition across hosts, per transport.
 
-    Keys: `<transport>_one_host` (the reference), `<transport>_<condition>`.
+    Keys: `<transport>_one_host` (the reference), `<transport>_<condition>`. Raw images cross
+    jumbo-frame cables (MTU 9000, the jumbo profile: what a raw 221 Mbit/s camera stream needs
+    on these 2 cores); `raw_clean_mtu1500` is the clean link with Ethernet's MTU and the
+    default network profile, measured in the same run for comparison. Compressed images cross
+    MTU 1500 cables (a constrained link is a plain one).
     """
     reason = missing_requirements()
     if reason is not None:
@@ -197,12 +203,19 @@ def measure_network(workdir: Path, duration_s: float = 5.0,
               file=sys.stderr, flush=True)
         out[name] = run_one(workdir / name, duration_s, False, LinkCondition(), timeout_s,
                             transport)
+        jumbo = transport == 'raw'
         for c in conditions:
-            name = f'{transport}_{c.name}'
-            print(f'  network: {transport}, three hosts, {c.describe()}, {duration_s:g} s '
-                  'sim ...', file=sys.stderr, flush=True)
-            out[name] = {'condition': c.describe(), 'transport': transport,
-                         **run_one(workdir / name, duration_s, True, c, timeout_s, transport)}
+            runs = [(f'{transport}_{c.name}', jumbo)]
+            if jumbo and c.name == 'clean':
+                runs.append((MTU1500_RUN, False))
+            for name, on_jumbo in runs:
+                mtu = JUMBO_MTU_BYTES if on_jumbo else ETHERNET_MTU_BYTES
+                print(f'  network: {transport}, three hosts, {c.describe()}, MTU {mtu}, '
+                      f'{duration_s:g} s sim ...', file=sys.stderr, flush=True)
+                out[name] = {'condition': c.describe(), 'transport': transport,
+                             'mtu_bytes': mtu,
+                             **run_one(workdir / name, duration_s, True, c, timeout_s,
+                                       transport, on_jumbo)}
     return out
 
 
@@ -259,7 +272,7 @@ def _run(args: argparse.Namespace) -> int:
     conditions = [c for c in CONDITIONS if not args.only or c.name in args.only]
     res = measure_network(args.out, args.duration, conditions,
                           args.transport or TRANSPORTS)
-    (args.out / 'network.json').write_text(json.dumps(res, indent=2) + '\n')
+    write_text_atomic(args.out / 'network.json', json.dumps(res, indent=2) + '\n')
     print(format_summary(res))
     return 0
 
@@ -288,13 +301,13 @@ def _float(value: Any) -> float:
 def flat_figures(res: dict[str, Any]) -> dict[str, float]:
     """Return run_bench's flat figures `net_<transport>_<run>_<key>` of measure_network."""
     f: dict[str, float] = {}
-    for transport in TRANSPORTS:
-        for run in ('one_host', *(c.name for c in CONDITIONS)):
-            fig = res.get(f'{transport}_{run}', {})
-            for key in FIGURE_KEYS:
-                f[f'net_{transport}_{run}_{key}'] = _float(fig.get(key))
-            f[f'net_{transport}_{run}_warned'] = (float(bool(fig.get('warnings')))
-                                                  if 'published' in fig else float('nan'))
+    runs = [f'{t}_{r}' for t in TRANSPORTS for r in ('one_host', *(c.name for c in CONDITIONS))]
+    for name in (*runs, MTU1500_RUN):
+        fig = res.get(name, {})
+        for key in FIGURE_KEYS:
+            f[f'net_{name}_{key}'] = _float(fig.get(key))
+        f[f'net_{name}_warned'] = (float(bool(fig.get('warnings')))
+                                   if 'published' in fig else float('nan'))
     return f
 
 
@@ -318,8 +331,11 @@ def table_rows(f: dict[str, float]) -> list[tuple[str, str, str, str, str, bool 
     rows = []
     for transport in TRANSPORTS:
         base_p95 = f.get(f'net_{transport}_one_host_latency_p95_ms', float('nan'))
-        for c in CONDITIONS:
-            k = f'net_{transport}_{c.name}_'
+        runs = [(c, f'net_{transport}_{c.name}_', '') for c in CONDITIONS]
+        if transport == 'raw':
+            # the clean link at Ethernet's MTU, right after the jumbo-frame one it compares to
+            runs.insert(1, (CONDITIONS[0], f'net_{MTU1500_RUN}_', ', MTU 1500'))
+        for c, k, label in runs:
 
             def g(key: str) -> float:
                 return f.get(k + key, float('nan'))
@@ -333,7 +349,9 @@ def table_rows(f: dict[str, float]) -> list[tuple[str, str, str, str, str, bool 
                      f'{_fmt(g("link_dropped_packets"))} + {_fmt(g("socket_dropped_datagrams"))}')
             base = f'one host p95 {_fmt(base_p95, ".1f")} ms'
             lost_frac = max(1.0 - trk / pub, 1.0 - rec / pub) if pub else float('nan')
-            if c.delay_ms is not None:
+            if label:
+                target, met = 'reported: the default profile on Ethernet frames', None
+            elif c.delay_ms is not None:
                 target, met = 'not measured where the kernel has no netem', None
                 value = value if not math.isnan(pub) else 'not measured (no netem)'
             elif c.loss_percent is not None:
@@ -348,15 +366,16 @@ def table_rows(f: dict[str, float]) -> list[tuple[str, str, str, str, str, bool 
                              and g('link_dropped_packets') + g('socket_dropped_datagrams') > 0,
                              pub, trk, rec)
             elif c.rate_mbit is not None:
-                target = '100 % tracked and recorded'
-                met = _check(trk == pub and rec == pub, pub, trk, rec)
+                target = '100 % tracked and recorded, reliable lost 0'
+                met = _check(trk == pub and rec == pub and g('reliable_lost') == 0,
+                             pub, trk, rec)
             else:
                 target = '100 % tracked, recorded' + (
                     '; p95 <= one host + 5 ms' if transport == 'raw' else '')
                 met = _check(trk == pub and rec == pub and (
                     transport != 'raw' or g('latency_p95_ms') <= base_p95 + 5.0),
                     pub, trk, rec, base_p95)
-            rows.append((f'network {transport}, {c.describe()} (published / tracked / '
+            rows.append((f'network {transport}, {c.describe()}{label} (published / tracked / '
                          'recorded; latency med / p95; into tracker; dropped link + sockets)',
                          value, target, base,
                          _fmt(g('latency_p95_ms') / base_p95, '.2f') + 'x'

@@ -7,7 +7,8 @@ are built by validation_pkg.pipeline.graph.pipeline_nodes. Arguments: scenario, 
 sim time; 0 = the scenario's), bag (the bag directory to create), seed (-1 = the scenario's),
 method (fast or paper; empty = the params' method), tracker_params (a ROS 2 params file of
 tracker_node; empty = none), network (true: the UDP-only Fast DDS profile for nodes on
-several computers, discovery on the subnet instead of this machine only, reliable images).
+several computers, discovery on the subnet instead of this machine only, reliable images;
+jumbo: the same with the profile for a link of MTU 9000).
 The launch ends when the simulator finishes; score the recording with
 `ros2 run validation_pkg score_bag BAG`.
 """
@@ -24,7 +25,8 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, pipeline_nodes,
                                            TrackerSettings)
-from validation_pkg.pipeline.network_run import NETWORK_PROFILE_FILE, TRANSPORT_NODES
+from validation_pkg.pipeline.network_run import (JUMBO_PROFILE_FILE, NETWORK_PROFILE_FILE,
+                                                 TRANSPORT_NODES)
 
 
 def _share_file(relative):
@@ -43,10 +45,12 @@ def _nodes(context):
         seed=None if seed < 0 else seed,
         tracker=TrackerSettings(method=method or None, params_file=params or None))
     actions = []
-    network = LaunchConfiguration('network').perform(context).lower() in ('true', '1')
+    network_value = LaunchConfiguration('network').perform(context).lower()
+    network = network_value in ('true', '1', 'jumbo')
     if network:
         # Nodes on several computers: no shared memory, large UDP buffers (see the profile).
-        actions += [SetEnvironmentVariable(DDS_PROFILE_ENV, _share_file(NETWORK_PROFILE_FILE)),
+        profile = JUMBO_PROFILE_FILE if network_value == 'jumbo' else NETWORK_PROFILE_FILE
+        actions += [SetEnvironmentVariable(DDS_PROFILE_ENV, _share_file(profile)),
                     SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')]
     for spec in specs:
         overrides = dict(spec.overrides)
@@ -78,9 +82,12 @@ def generate_launch_description():
                               description="tracker method; empty = the params' method"),
         DeclareLaunchArgument('tracker_params', default_value='',
                               description='ROS 2 params file of tracker_node; empty = none'),
-        DeclareLaunchArgument('network', default_value='false', choices=['false', 'true'],
+        DeclareLaunchArgument('network', default_value='false',
+                              choices=['false', 'true', 'jumbo'],
                               description='true: the network Fast DDS profile and subnet '
-                                          'discovery, for nodes on several computers'),
+                                          'discovery, for nodes on several computers; jumbo: '
+                                          'the same for a link of MTU 9000 (8972-byte '
+                                          'datagrams)'),
         # Shared memory large enough for camera images (see the profile's comment).
         SetEnvironmentVariable(DDS_PROFILE_ENV,
                                os.environ.get(DDS_PROFILE_ENV, _share_file(DDS_PROFILE_FILE))),

@@ -14,6 +14,9 @@ nothing, so the kernel drops and counts them (the machines this was built on hav
 `netem` and no `gact` action, but `cls_bpf`, `htb` and `pfifo`); a delay with `netem` where the
 kernel has it, otherwise `LinkUnsupported` names the reason.
 
+Every cable has one MTU (1500 bytes, Ethernet's, by default; `mtu_bytes=9000` makes the
+jumbo-frame link of a 10 GbE network, both ends of each veth, the bridge following them).
+
 Teardown deletes the namespaces (their veths go with them) and always runs: the context
 manager's exit, and `remove_stale()` for the sets of a process that died.
 """
@@ -37,6 +40,9 @@ FIRST_HOST_OCTET = 10
 NETMASK_BITS = 24
 MULTICAST_ROUTE = '224.0.0.0/4'
 HOST_IFACE = 'eth0'
+# Ethernet's MTU, and a jumbo frame's (the largest the common 10 GbE NICs and switches take).
+ETHERNET_MTU_BYTES = 1500
+JUMBO_MTU_BYTES = 9000
 BRIDGE = 'br0'
 NAME_PREFIX = 'itk'
 # Every `ip`/`tc` call is bounded: a hung call fails the set-up instead of the run.
@@ -170,8 +176,10 @@ class VirtualHosts:
 
     _serial = 0
 
-    def __init__(self, hosts: Sequence[str], condition: LinkCondition = LinkCondition()
-                 ) -> None:
+    def __init__(self, hosts: Sequence[str], condition: LinkCondition = LinkCondition(),
+                 mtu_bytes: int = ETHERNET_MTU_BYTES) -> None:
+        if not 576 <= mtu_bytes <= JUMBO_MTU_BYTES:
+            raise PipelineError(f'MTU {mtu_bytes}: expected 576..{JUMBO_MTU_BYTES} bytes')
         if not hosts or len(set(hosts)) != len(hosts):
             raise PipelineError(f'hosts must be distinct names, got {list(hosts)}')
         for host in hosts:
@@ -182,6 +190,7 @@ class VirtualHosts:
         self.tag = f'{NAME_PREFIX}{os.getpid()}x{VirtualHosts._serial}'
         self.hosts = tuple(hosts)
         self.condition = condition
+        self.mtu_bytes = mtu_bytes
         self._made: list[str] = []
 
     def namespace(self, host: str) -> str:
@@ -229,8 +238,9 @@ class VirtualHosts:
         _run(['ip', '-n', switch, 'link', 'set', BRIDGE, 'up'])
         for host in self.hosts:
             ns = self._ns(self.namespace(host))
-            _run(['ip', 'link', 'add', HOST_IFACE, 'netns', ns, 'type', 'veth', 'peer', 'name',
-                  self.port(host), 'netns', switch])
+            _run(['ip', 'link', 'add', HOST_IFACE, 'netns', ns, 'mtu', str(self.mtu_bytes),
+                  'type', 'veth', 'peer', 'name', self.port(host), 'netns', switch, 'mtu',
+                  str(self.mtu_bytes)])
             _run(['ip', '-n', switch, 'link', 'set', self.port(host), 'master', BRIDGE, 'up'])
             _run(['ip', '-n', ns, 'addr', 'add', f'{self.address(host)}/{NETMASK_BITS}', 'dev',
                   HOST_IFACE])

@@ -18,9 +18,12 @@ from typing import Callable
 
 from common_pkg.output_files import write_text_atomic
 from validation_pkg.errors import PipelineError
-from validation_pkg.pipeline.hosts import enter_namespace, LinkCondition, VirtualHosts
+from validation_pkg.pipeline.hosts import (enter_namespace, ETHERNET_MTU_BYTES, JUMBO_MTU_BYTES,
+                                           LinkCondition, VirtualHosts)
 
 NETWORK_PROFILE_FILE = 'validation_pkg/config/fastdds_network_profile.xml'
+# 8972-byte datagrams, one jumbo frame each: for links whose MTU is 9000 end to end.
+JUMBO_PROFILE_FILE = 'validation_pkg/config/fastdds_network_jumbo_profile.xml'
 HOSTS = ('camera', 'tracker', 'recorder')
 NODE_HOSTS = {'sim_node': 'camera', 'tracker_node': 'tracker', 'kinematics_node': 'tracker',
               'recorder_node': 'recorder'}
@@ -41,14 +44,23 @@ def add_network_arguments(parser: argparse.ArgumentParser) -> None:
                        help='run sim_node on host camera, tracker_node and kinematics_node on '
                             'host tracker, recorder_node on host recorder (network namespaces '
                             'with 10.200.0.0/24 inside them only; implies --network)')
+    group.add_argument('--jumbo', action='store_true',
+                       help='with --network or --hosts: a jumbo-frame link (MTU 9000 on every '
+                            'NIC and switch) and the profile that sends 8972-byte datagrams '
+                            '(fastdds_network_jumbo_profile.xml; 7x fewer packets per raw '
+                            'image); --hosts then gives its cables MTU 9000')
     group.add_argument('--image-transport', choices=('raw', 'compressed'), default='raw',
                        help="the camera's transport: raw (sensor_msgs/Image, 221 Mbit/s at "
                             '640x480 and 30 Hz) or compressed (JPEG CompressedImage on the '
                             'image topic + /compressed, for constrained links) (default raw)')
+    group.add_argument('--jpeg-quality', type=int, default=None, metavar='Q',
+                       help="with --image-transport compressed: the camera's JPEG quality, "
+                            "1..100 (default: sim_node's, 90)")
     group.add_argument('--no-marker-mask', action='store_true',
                        help="sim_node without the band's visibility mask (raw mono8, 74 Mbit/s "
-                            'at 640x480 and 30 Hz, reliable: more than compressed images need on '
-                            'a constrained link); the score then has no detection metrics')
+                            'at 640x480 and 30 Hz, reliable; PNG of about 2 KB a frame with '
+                            '--image-transport compressed); the score then has no detection '
+                            'metrics')
     group.add_argument('--link-loss', type=float, default=None, metavar='PCT',
                        help='with --hosts: drop this percentage of packets on every cable')
     group.add_argument('--link-rate', type=float, default=None, metavar='MBIT',
@@ -85,11 +97,20 @@ class NetworkSetup:
 
     def __init__(self, args: argparse.Namespace, share: Callable[[str], Path]) -> None:
         self.network = bool(args.network or args.hosts)
+        self.jumbo = bool(getattr(args, 'jumbo', False))
+        if self.jumbo and not self.network:
+            raise PipelineError('--jumbo needs --network or --hosts')
         self.condition = link_condition(args)
-        self.hosts: VirtualHosts | None = (VirtualHosts(HOSTS, self.condition)
+        mtu_bytes = JUMBO_MTU_BYTES if self.jumbo else ETHERNET_MTU_BYTES
+        self.hosts: VirtualHosts | None = (VirtualHosts(HOSTS, self.condition, mtu_bytes)
                                            if args.hosts else None)
         self._share = share
         self.image_transport = getattr(args, 'image_transport', 'raw')
+        self.jpeg_quality = getattr(args, 'jpeg_quality', None)
+        if self.jpeg_quality is not None and self.image_transport != 'compressed':
+            raise PipelineError('--jpeg-quality needs --image-transport compressed')
+        if self.jpeg_quality is not None and not 1 <= self.jpeg_quality <= 100:
+            raise PipelineError(f'--jpeg-quality {self.jpeg_quality}: expected 1..100')
         self.marker_mask = not getattr(args, 'no_marker_mask', False)
         self._back: Callable[[], None] | None = None
 
@@ -100,7 +121,9 @@ class NetworkSetup:
 
     def profile(self, local: Callable[[], Path]) -> Path:
         """Return the Fast DDS profile: the network one, else what `local()` chooses."""
-        return self._share(NETWORK_PROFILE_FILE) if self.network else local()
+        if not self.network:
+            return local()
+        return self._share(JUMBO_PROFILE_FILE if self.jumbo else NETWORK_PROFILE_FILE)
 
     def enter(self) -> None:
         """Build the hosts and move this thread (the monitor-to-be) onto the recorder's."""
@@ -108,7 +131,8 @@ class NetworkSetup:
             return
         self.hosts.__enter__()
         print(f'run_pipeline: hosts {", ".join(self.hosts.hosts)} on a bridge '
-              f'({self.condition.describe()}), namespaces {self.hosts.tag}-*', file=sys.stderr)
+              f'({self.condition.describe()}, MTU {self.hosts.mtu_bytes}), namespaces '
+              f'{self.hosts.tag}-*', file=sys.stderr)
         self._back = enter_namespace(self.hosts, MONITOR_HOST)
 
     def place(self, nodes: list) -> None:
@@ -122,6 +146,8 @@ class NetworkSetup:
                     # A best-effort image is lost with any one of its ~650 fragments (900
                     # KB): at 0.1 % packet loss half of them; reliable resends the fragment.
                     node.command = [*node.command, '-p', 'image_reliable:=true']
+            if node.name == 'sim_node' and self.jpeg_quality is not None:
+                node.command = [*node.command, '-p', f'jpeg_quality:={self.jpeg_quality}']
             if node.name == 'sim_node' and not self.marker_mask:
                 node.command = [*node.command, '-p', 'publish_marker_mask:=false']
             if self.hosts is not None:
@@ -138,7 +164,9 @@ class NetworkSetup:
             if counters is not None:
                 write_text_atomic(out_dir / 'link.json', json.dumps(
                     {'condition': asdict(self.condition),
-                     'described': self.condition.describe(), 'into_host': counters},
+                     'described': self.condition.describe(),
+                     'mtu_bytes': self.hosts.mtu_bytes if self.hosts else None,
+                     'into_host': counters},
                     indent=2) + '\n')
         except (PipelineError, OSError) as err:
             print(f'run_pipeline: warning: link counters not written: {err}', file=sys.stderr)
