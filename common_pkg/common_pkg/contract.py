@@ -174,10 +174,21 @@ ECM_JS_TOPIC = measured_js_topic(ECM)
 TRUTH_MARKER_POSE_TOPIC = truth_marker_pose_topic(PSM)
 TRUTH_TOOL_TIP_POSE_TOPIC = truth_tool_tip_pose_topic(PSM)
 TRUTH_MARKER_MASK_TOPIC = truth_marker_mask_topic(PSM)
+# the mask as PNG (sim_node with image_transport compressed), image_transport's naming
+TRUTH_MARKER_MASK_COMPRESSED_TOPIC = f'{TRUTH_MARKER_MASK_TOPIC}{COMPRESSED_SUFFIX}'
 TRACKER_POSE_TOPIC = tracker_pose_topic(PSM)
 TRACKER_OVERLAY_TOPIC = tracker_overlay_topic(PSM)
 TRACKER_POSE_COV_TOPIC = tracker_pose_cov_topic(PSM)
 TRACKER_STATUS_TOPIC = tracker_status_topic(PSM)
+
+# The second instrument's topics (bimanual scenarios, ``arms: [PSM1, PSM2]``): its joint
+# states, its truth and visibility mask, the tracker's estimates of it.
+PSM2_RECORDED_TOPICS = (
+    measured_js_topic(PSM2), jaw_measured_js_topic(PSM2), truth_marker_pose_topic(PSM2),
+    truth_tool_tip_pose_topic(PSM2), truth_marker_mask_topic(PSM2),
+    f'{truth_marker_mask_topic(PSM2)}{COMPRESSED_SUFFIX}', tracker_pose_topic(PSM2),
+    tracker_pose_cov_topic(PSM2), tracker_status_topic(PSM2),
+)
 
 MARKER_SITE = site_name(PSM, 'marker')
 TOOL_TIP_SITE = site_name(PSM, 'tool_tip')
@@ -187,7 +198,9 @@ RCM_SITE = site_name(PSM, 'rcm')
 RECORDED_TOPICS = (
     IMAGE_TOPIC, IMAGE_COMPRESSED_TOPIC, CAMERA_INFO_TOPIC, PSM_JS_TOPIC, PSM_JAW_JS_TOPIC,
     ECM_JS_TOPIC,
+    LEFT_IMAGE_TOPIC, LEFT_CAMERA_INFO_TOPIC, RIGHT_IMAGE_TOPIC, RIGHT_CAMERA_INFO_TOPIC,
     TRUTH_MARKER_POSE_TOPIC, TRUTH_TOOL_TIP_POSE_TOPIC, TRUTH_MARKER_MASK_TOPIC,
+    TRUTH_MARKER_MASK_COMPRESSED_TOPIC,
     TRACKER_POSE_TOPIC, TRACKER_POSE_COV_TOPIC, TRACKER_STATUS_TOPIC, DIAGNOSTICS_TOPIC,
     CLOCK_TOPIC,
-)
+) + PSM2_RECORDED_TOPICS

@@ -13,14 +13,28 @@
       - /PSM1/measured_js
       - /PSM1/jaw/measured_js
       - /ECM/measured_js
+      - /ECM/left/image_raw
+      - /ECM/left/camera_info
+      - /ECM/right/image_raw
+      - /ECM/right/camera_info
       - /PSM1/truth/marker_pose
       - /PSM1/truth/tool_tip_pose
       - /PSM1/truth/marker_mask
+      - /PSM1/truth/marker_mask/compressed
       - /PSM1/tracker/marker_pose
       - /PSM1/tracker/marker_pose_cov
       - /PSM1/tracker/status
       - /diagnostics
       - /clock
+      - /PSM2/measured_js
+      - /PSM2/jaw/measured_js
+      - /PSM2/truth/marker_pose
+      - /PSM2/truth/tool_tip_pose
+      - /PSM2/truth/marker_mask
+      - /PSM2/truth/marker_mask/compressed
+      - /PSM2/tracker/marker_pose
+      - /PSM2/tracker/marker_pose_cov
+      - /PSM2/tracker/status
     # History depth of the recording subscriptions [1, 100000].
     qos_depth: 1000
     # Graph poll for new topics and publishers, seconds [0.05, 10.0].
