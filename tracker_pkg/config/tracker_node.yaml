@@ -33,7 +33,7 @@
     vm_min_area_px: 100.0  # stage 2 VM contour area threshold (px)
     projection: 'pinhole'  # pixels to position
     depth_m: 0.1  # working depth (m) when depth_source is fixed
-    depth_source: 'band_width'  # fixed (depth_m or calibration file) or band_width (band radius)
+    depth_source: 'cylinder'  # fixed (depth_m), band_width (f R / r) or cylinder (the caps in 3D, perspective)
     roi_margin_px: 32  # fast: search margin around the last box
     axis_source: 'shaft'  # fast: axis from the band and shaft, or band only
     centre_model: 'cylinder'  # fast: cylinder (visible-cap correction) or centroid
@@ -57,3 +57,26 @@
     gate_min_radius_px: 30.0  # smallest candidate window around the prediction (px)
     partial_policy: 'model'  # a band on the image border: model (centre from its visible end) or refuse
     partial_sigma_scale: 4.0  # a partial band's measurement standard deviation over a full band's
+    camera_mode: 'mono'  # mono: image_topic; stereo: the left_* and right_* topics, triangulated
+    left_image_topic: '/ECM/left/image_raw'  # stereo: left eye images
+    right_image_topic: '/ECM/right/image_raw'  # stereo: right eye images
+    left_camera_info_topic: '/ECM/left/camera_info'  # stereo: left eye camera info (P = K [I | 0])
+    right_camera_info_topic: '/ECM/right/camera_info'  # stereo: right camera info (Tx = -fx B)
+    stereo_frame_id: 'ECM_left_optical'  # stereo: frame of the estimates
+    stereo_max_pending: 4  # stereo: images of one eye waiting for their partner at most
+    stereo_max_age_ms: 200.0  # stereo: the longest wait for a partner behind the newest stamp
+    stereo_point_sigma_px: 0.3  # stereo: standard deviation of the centre's disparity (px)
+    stereo_line_sigma_px: 0.1  # stereo: standard deviation of the shaft line across it (px)
+    stereo_min_epipolar_angle_deg: 10.0  # stereo: closer to the rows: axis from the band's ends
+    stereo_max_row_error_px: 3.0  # stereo: the right band's row within this of the left's (px)
+    instruments: ['PSM1']  # instruments tracked, each by its band colour: PSM1 (band_*, topics above), PSM2
+    PSM2:  # the second instrument's band window (its default blue) and topics, when listed
+      band_h_min: 101  # hue low bound (OpenCV 0..179); > band_h_max wraps through 0
+      band_h_max: 125  # hue high bound
+      band_s_min: 144  # saturation low bound
+      band_s_max: 255  # saturation high bound
+      band_v_min: 46  # value low bound
+      band_v_max: 255  # value high bound
+      pose_topic: '/PSM2/tracker/marker_pose'  # estimates
+      pose_cov_topic: '/PSM2/tracker/marker_pose_cov'  # filtered estimates with covariance
+      status_topic: '/PSM2/tracker/status'  # per-frame status

@@ -25,6 +25,7 @@ class TruthFrame:
     angle_deg: float
     xyz_m: np.ndarray
     t_ns: int
+    axis: np.ndarray | None = None   # the marker's x axis (along the shaft toward the tip)
 
 
 def _render(scenario_name: str, n_frames: int, every: int, seed: int | None = None
@@ -43,7 +44,7 @@ def _render(scenario_name: str, n_frames: int, every: int, seed: int | None = No
             frames.append(TruthFrame(
                 rgb=frame.rgb, k=sim.K.copy(), uv_px=ig.project_points(sim.K, p),
                 angle_deg=ig.axis_image_angle_deg(sim.K, p, axis), xyz_m=p.copy(),
-                t_ns=frame.t_ns))
+                t_ns=frame.t_ns, axis=axis.copy()))
     return frames
 
 

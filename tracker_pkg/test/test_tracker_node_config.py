@@ -3,14 +3,14 @@ from ament_index_python.packages import get_package_share_directory
 import pytest
 from tracker_pkg.core.tracker import TrackerConfig
 from tracker_pkg.errors import TrackerConfigError
-from tracker_pkg.node_config import (load_params_file, node_config_from_values, PARAMETERS,
-                                     PARAMETERS_BY_NAME)
+from tracker_pkg.node_config import (flatten_parameters, load_params_file, node_config_from_values,
+                                     PARAMETERS, PARAMETERS_BY_NAME)
 import yaml
 
 
 def _shipped():
     path = f'{get_package_share_directory("tracker_pkg")}/config/tracker_node.yaml'
-    return path, yaml.safe_load(open(path))['/**']['ros__parameters']
+    return path, flatten_parameters(yaml.safe_load(open(path))['/**']['ros__parameters'])
 
 
 def test_shipped_yaml_has_every_parameter_with_its_default():

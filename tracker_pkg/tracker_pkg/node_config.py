@@ -15,24 +15,53 @@ from pathlib import Path
 import re
 from typing import Any, Mapping
 
-from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
-                                 TRACKER_OVERLAY_TOPIC, TRACKER_POSE_COV_TOPIC, TRACKER_POSE_TOPIC,
-                                 TRACKER_STATUS_TOPIC)
+from common_pkg.contract import (CAMERA_INFO_TOPIC, DEFAULT_BAND_RGB_PSM2, IMAGE_TOPIC,
+                                 OPTICAL_FRAME, PSM, PSM2, TRACKER_OVERLAY_TOPIC,
+                                 TRACKER_POSE_COV_TOPIC, tracker_pose_cov_topic,
+                                 TRACKER_POSE_TOPIC, tracker_pose_topic, TRACKER_STATUS_TOPIC,
+                                 tracker_status_topic)
 from common_pkg.errors import ParameterError, YamlInputError
 from common_pkg.params import check_values, ParamSpec
 from common_pkg.yaml_io import load_yaml
 from tracker_pkg.compressed_image import IMAGE_TRANSPORTS
 from tracker_pkg.core.estimator import EstimatorConfig, PARTIAL_POLICIES
+from tracker_pkg.core.instruments import band_hsv_for_rgb, check_distinct_colours
 from tracker_pkg.core.motion_filter import FilterConfig
 from tracker_pkg.core.projection import load_calibration, PROJECTIONS
 from tracker_pkg.core.segmentation import HsvRange, MORPH_OPS
 from tracker_pkg.core.tracker import (AXIS_SOURCES, CENTRE_MODELS, DEPTH_SOURCES, METHODS,
                                       TrackerConfig)
 from tracker_pkg.errors import CalibrationError, TrackerConfigError
+from tracker_pkg.stereo_config import (STEREO_PARAMETERS, stereo_settings_from_values,
+                                       STEREO_TOPIC_PARAMETERS, StereoSettings)
 
 _D = TrackerConfig()
 _E = EstimatorConfig()
 _F = _E.motion
+
+
+# The instruments the tracker knows: PSM1 with the flat parameters (band_*, pose_topic, ...),
+# every other arm with its own, prefixed by its name (PSM2.band_h_min, PSM2.pose_topic, ...;
+# nested under PSM2: in a params file). Defaults: the contract's topics and band colours.
+OTHER_ARMS = (PSM2,)
+INSTRUMENT_NAMES = (PSM, *OTHER_ARMS)
+_OTHER_BAND_RGB = {PSM2: DEFAULT_BAND_RGB_PSM2}
+_BAND_FIELDS = ('h_min', 'h_max', 's_min', 's_max', 'v_min', 'v_max')
+
+
+def _arm_parameters(arm: str) -> tuple[ParamSpec, ...]:
+    """Return an arm's own band window and topics, defaults from the contract."""
+    band = band_hsv_for_rgb(_OTHER_BAND_RGB[arm])
+    hue = (0, 179)
+    return (
+        *(ParamSpec(f'{arm}.band_{f}', getattr(band, f), f"{arm}'s band {f.replace('_', ' ')} "
+                    '(OpenCV units; hue 0..179, h_min > h_max wraps through 0)',
+                    *(hue if f.startswith('h') else (0, 255))) for f in _BAND_FIELDS),
+        ParamSpec(f'{arm}.pose_topic', tracker_pose_topic(arm), f"{arm}'s estimates"),
+        ParamSpec(f'{arm}.pose_cov_topic', tracker_pose_cov_topic(arm),
+                  f"{arm}'s filtered estimates with covariance"),
+        ParamSpec(f'{arm}.status_topic', tracker_status_topic(arm), f"{arm}'s per-frame status"),
+    )
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -87,7 +116,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('depth_m', _D.depth_m, 'working depth (m) when depth_source is fixed',
               1e-4, 100.0),
     ParamSpec('depth_source', _D.depth_source,
-              'fixed (depth_m or calibration file) or band_width (band radius)',
+              'fixed (depth_m or calibration file), band_width (f R / r) or cylinder (the caps '
+              'in 3D with perspective, core/mono_3d.py)',
               choices=DEPTH_SOURCES),
     ParamSpec('roi_margin_px', _D.roi_margin_px, 'fast: search margin around the last box',
               4, 4096),
@@ -139,8 +169,27 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('partial_sigma_scale', _E.partial_sigma_scale,
               "a partial band's measurement standard deviation over a full band's",
               1.0, 100.0),
+    # The instruments (core/instruments.py).
+    ParamSpec('instruments', [PSM],
+              f'the instruments tracked, each by its band colour: {PSM} (band_* and the '
+              f'topics above) and {PSM2} ({PSM2}.band_*, {PSM2}.*_topic)',
+              choices=INSTRUMENT_NAMES),
+    *(spec for arm in OTHER_ARMS for spec in _arm_parameters(arm)),
+    # The stereo mode (stereo_config.py).
+    *STEREO_PARAMETERS,
 )
 PARAMETERS_BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class InstrumentConfig:
+    """One instrument: its name (the topics' prefix), its tracker settings and its topics."""
+
+    name: str
+    tracker: TrackerConfig
+    pose_topic: str
+    pose_cov_topic: str
+    status_topic: str
 
 
 @dataclass(frozen=True)
@@ -165,10 +214,18 @@ class NodeConfig:
     estimator: EstimatorConfig = EstimatorConfig()
     image_transport: str = 'raw'
     image_reliable: bool = False
+    # Every instrument tracked, in the order of the instruments parameter (PSM1's tracker is
+    # `tracker` above, its topics the flat ones).
+    instruments: tuple[InstrumentConfig, ...] = ()
+    # mono (image_topic) or stereo (the pair of `stereo`, triangulated)
+    camera_mode: str = 'mono'
+    stereo: StereoSettings = StereoSettings()
 
 
 _TOPIC_PARAMETERS = ('image_topic', 'camera_info_topic', 'pose_topic', 'pose_cov_topic',
-                     'status_topic', 'overlay_topic')
+                     'status_topic', 'overlay_topic',
+                     *(f'{arm}.{t}' for arm in OTHER_ARMS
+                       for t in ('pose_topic', 'pose_cov_topic', 'status_topic')))
 # ROS 2 topic names: tokens of letters, digits and underscores (not starting with a digit)
 # separated by single slashes, optionally absolute (leading /) or private (leading ~/).
 _TOPIC_RE = re.compile(r'^(~/|/)?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$')
@@ -203,7 +260,7 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         raise TrackerConfigError(str(exc)) from None
     if unknown:
         raise TrackerConfigError(f'unknown parameter(s): {", ".join(unknown)}')
-    for name in _TOPIC_PARAMETERS:
+    for name in (*_TOPIC_PARAMETERS, *STEREO_TOPIC_PARAMETERS):
         check_topic_name(name, v[name])
     band = HsvRange(v['band_h_min'], v['band_h_max'], v['band_s_min'], v['band_s_max'],
                     v['band_v_min'], v['band_v_max'])
@@ -248,6 +305,7 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         partial_sigma_scale=v['partial_sigma_scale'],
         depth_rel_sigma=_E.depth_rel_sigma)
     return NodeConfig(
+        instruments=_instruments(v, tracker),
         image_topic=v['image_topic'], camera_info_topic=v['camera_info_topic'],
         pose_topic=v['pose_topic'], pose_cov_topic=v['pose_cov_topic'],
         status_topic=v['status_topic'], overlay_topic=v['overlay_topic'], frame_id=v['frame_id'],
@@ -256,7 +314,45 @@ def node_config_from_values(values: Mapping[str, Any]) -> NodeConfig:
         overlay_max_rate_hz=v['overlay_max_rate_hz'],
         diagnostics_period_s=v['diagnostics_period_s'], opencv_threads=v['opencv_threads'],
         calibration_file=v['calibration_file'], tracker=tracker, estimator=estimator,
-        image_transport=v['image_transport'], image_reliable=v['image_reliable'])
+        image_transport=v['image_transport'], image_reliable=v['image_reliable'],
+        camera_mode=v['camera_mode'], stereo=stereo_settings_from_values(v))
+
+
+def _instruments(v: Mapping[str, Any], tracker: TrackerConfig) -> tuple[InstrumentConfig, ...]:
+    """
+    Return the instruments parameter's instruments, checked: no repeat, distinct colours.
+
+    :raises TrackerConfigError: naming the parameter at fault.
+    """
+    names = list(v['instruments'])
+    if len(set(names)) != len(names):
+        raise TrackerConfigError(f'parameter instruments = {names!r} is invalid (a name '
+                                 'repeats): allowed distinct names of '
+                                 f'{", ".join(INSTRUMENT_NAMES)}')
+    out = []
+    for name in names:
+        if name == PSM:
+            out.append(InstrumentConfig(PSM, tracker, v['pose_topic'], v['pose_cov_topic'],
+                                        v['status_topic']))
+            continue
+        band = HsvRange(*(v[f'{name}.band_{f}'] for f in _BAND_FIELDS))
+        try:
+            arm_tracker = tracker.with_changes(band_hsv=band)
+        except TrackerConfigError as exc:
+            raise TrackerConfigError(f'parameter {name}.{exc}') from None
+        out.append(InstrumentConfig(name, arm_tracker, v[f'{name}.pose_topic'],
+                                    v[f'{name}.pose_cov_topic'], v[f'{name}.status_topic']))
+    clash = check_distinct_colours([(i.name, i.tracker.band_hsv) for i in out])
+    if clash is not None:
+        a, b = (('band_*' if n == PSM else f'{n}.band_*') for n in clash)
+        raise TrackerConfigError(
+            f'parameters {a} and {b}: the band colour windows of {clash[0]} and {clash[1]} '
+            'overlap (hue, saturation and value ranges): a blob could be either instrument')
+    topics = [t for i in out for t in (i.pose_topic, i.pose_cov_topic, i.status_topic)]
+    if len(set(topics)) != len(topics):
+        raise TrackerConfigError(f'parameters of instruments {", ".join(names)}: two '
+                                 'instruments publish on the same topic')
+    return tuple(out)
 
 
 def tracker_config_from_values(values: Mapping[str, Any]) -> TrackerConfig:
@@ -289,4 +385,16 @@ def load_params_file(path: str, node_name: str = 'tracker_node') -> dict[str, An
         raise TrackerConfigError(f'{path}: not a ROS 2 params file (expected /**: '
                                  'ros__parameters:)')
     values.pop('use_sim_time', None)
-    return values
+    return flatten_parameters(values)
+
+
+def flatten_parameters(values: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Return nested parameter mappings flat, as ROS names them (PSM2.band_h_min)."""
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten_parameters(value, f'{name}.'))
+        else:
+            flat[name] = value
+    return flat

@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Any
 
-from common_pkg.contract import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC, PSM
+from common_pkg.contract import COMPRESSED_SUFFIX, DIAGNOSTICS_TOPIC
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import header_ns
@@ -31,13 +31,15 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from tracker_pkg.compressed_image import decode_compressed
 from tracker_pkg.core.estimator import Estimate, Estimator
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
-from tracker_pkg.core.overlay import draw_overlay
+from tracker_pkg.core.instruments import InstrumentEstimate, InstrumentSet
+from tracker_pkg.core.overlay import draw_instruments_overlay, draw_overlay
 from tracker_pkg.core.tracker import Tracker
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, TrackerConfigError
 from tracker_pkg.estimate_messages import LEVELS, STATUS_NAME, status_values
 from tracker_pkg.frame_queue import FrameQueue
 from tracker_pkg.image_conversion import camera_info_matrix, fill_image_msg, image_msg_to_rgb
 from tracker_pkg.node_config import node_config_from_values, NodeConfig, PARAMETERS
+from tracker_pkg.stereo_tracking import StereoPair, StereoTracking
 
 NODE_NAME = 'tracker_node'
 _STATS_WINDOW = 300
@@ -56,8 +58,11 @@ class TrackerNode(Node):
         refuse_parameter_changes(self, [p.name for p in PARAMETERS])
         if self.config.opencv_threads > 0:
             cv2.setNumThreads(self.config.opencv_threads)
-        self._tracker = Tracker(self.config.tracker)
-        self._estimator = Estimator(self._tracker, self.config.estimator)
+        # One tracker and estimator per instrument (one: exactly the single-instrument path).
+        self._trackers = [Tracker(i.tracker) for i in self.config.instruments]
+        self._instruments = InstrumentSet(
+            [(i.name, Estimator(t, self.config.estimator))
+             for i, t in zip(self.config.instruments, self._trackers)])
         self._k: np.ndarray | None = None
         self._k_lock = threading.Lock()
         self._distortion: tuple[str, tuple[float, ...]] = ('', ())
@@ -75,6 +80,7 @@ class TrackerNode(Node):
         self._in_node_ms: deque[float] = deque(maxlen=_STATS_WINDOW)
         self._stats_lock = threading.Lock()
         self._last_overlay = -1e18
+        self._stereo: StereoTracking | None = None
         c = self.config
         try:
             self._make_interfaces()
@@ -85,16 +91,18 @@ class TrackerNode(Node):
         self._worker.start()
         self.get_logger().info(
             f'tracking {c.image_topic} with method={c.tracker.method}, '
-            f'projection={c.tracker.projection}; estimates on {c.pose_topic}')
+            f'projection={c.tracker.projection}; estimates on '
+            f'{", ".join(i.pose_topic for i in c.instruments)}')
 
     def _make_interfaces(self) -> None:
         c = self.config
         pose_qos = QoSProfile(depth=c.pose_queue_depth, reliability=ReliabilityPolicy.RELIABLE,
                               history=HistoryPolicy.KEEP_LAST)
-        self._pose_pub = self.create_publisher(PoseStamped, c.pose_topic, pose_qos)
-        self._pose_cov_pub = self.create_publisher(PoseWithCovarianceStamped, c.pose_cov_topic,
-                                                   pose_qos)
-        self._status_pub = self.create_publisher(DiagnosticStatus, c.status_topic, pose_qos)
+        self._pubs = {i.name: (
+            self.create_publisher(PoseStamped, i.pose_topic, pose_qos),
+            self.create_publisher(PoseWithCovarianceStamped, i.pose_cov_topic, pose_qos),
+            self.create_publisher(DiagnosticStatus, i.status_topic, pose_qos))
+            for i in c.instruments}
         self._overlay_pub = (self.create_publisher(Image, c.overlay_topic,
                                                    qos_profile_sensor_data)
                              if c.publish_overlay else None)
@@ -102,6 +110,11 @@ class TrackerNode(Node):
         image_qos = qos_profile_sensor_data if not c.image_reliable else QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
             reliability=ReliabilityPolicy.RELIABLE)
+        if c.camera_mode == 'stereo':
+            # Both eyes, paired by stamp, instead of the mono camera (stereo_tracking.py).
+            self._stereo = StereoTracking(self, c.stereo, image_qos)
+            self.create_timer(c.diagnostics_period_s, self._publish_diagnostics)
+            return
         self.create_subscription(Image, c.image_topic, self._on_image, image_qos)
         if c.image_transport == 'compressed':
             # image_transport's compressed topic beside the raw one: frames of either count
@@ -148,6 +161,9 @@ class TrackerNode(Node):
                                         throttle_duration_sec=2.0)
 
     def _process(self, msg: Image, received: float) -> None:
+        if isinstance(msg, StereoPair):
+            self._process_stereo(msg, received)
+            return
         t0 = time.perf_counter()
         try:
             rgb = (decode_compressed(msg.format, msg.data)
@@ -170,54 +186,95 @@ class TrackerNode(Node):
                 f'no valid camera info on {self.config.camera_info_topic} yet: frame not '
                 'tracked', throttle_duration_sec=2.0)
             return
-        if k is not None and (self._tracker.camera_matrix is None
-                              or not np.array_equal(k, self._tracker.camera_matrix)):
-            self._tracker.set_camera_matrix(k)
         with self._k_lock:
             distortion = self._distortion
-        if distortion != self._distortion_in_use:
-            self._tracker.set_distortion(*distortion)
-            self._distortion_in_use = distortion
-        estimate = self._estimator.step(header_ns(msg), rgb)
-        result = estimate.raw
+        for tracker in self._trackers:
+            if k is not None and (tracker.camera_matrix is None
+                                  or not np.array_equal(k, tracker.camera_matrix)):
+                tracker.set_camera_matrix(k)
+            if distortion != self._distortion_in_use:
+                tracker.set_distortion(*distortion)
+        self._distortion_in_use = distortion
+        answers = self._instruments.step(header_ns(msg), rgb)
         self.processed += 1
-        if estimate.pose_uv_angle is not None:
-            self._publish_pose(msg, estimate)
-            self.predicted += estimate.status == 'predicted'
-        else:
-            self.lost += 1
-        self._publish_status(estimate)
+        for answer in answers:
+            estimate = answer.estimate
+            if estimate.pose_uv_angle is not None:
+                self._publish_pose(msg, answer.name, estimate)
+                self.predicted += estimate.status == 'predicted'
+            else:
+                self.lost += 1
+            self._publish_status(answer.name, estimate)
         now_ns = self.get_clock().now().nanoseconds
         t1 = time.perf_counter()
         with self._stats_lock:
             self._proc_ms.append((t1 - t0) * 1e3)
             self._in_node_ms.append((t1 - received) * 1e3)
             self._latency_ms.append((now_ns - header_ns(msg)) / 1e6)
-        self._maybe_publish_overlay(msg, rgb, result)
+        self._maybe_publish_overlay(msg, rgb, answers)
 
-    def _publish_pose(self, msg: Image, e: Estimate) -> None:
+    def _process_stereo(self, pair: StereoPair, received: float) -> None:
+        t0 = time.perf_counter()
+        out = self._stereo.process(pair)
+        if out is None:
+            return
+        s, rgb_left = out
+        e = s.left
+        name = self._stereo.instrument
+        self.processed += 1
+        if s.pose_xyz_m is not None:
+            pose = PoseStamped()
+            pose.header.stamp = pair.left.header.stamp
+            pose.header.frame_id = self._stereo.settings.frame_id or pair.left.header.frame_id
+            p = pose.pose.position
+            p.x, p.y, p.z = s.pose_xyz_m
+            o = pose.pose.orientation
+            o.w, o.x, o.y, o.z = s.pose_quat_wxyz
+            pose_pub, pose_cov_pub, _ = self._pubs[name]
+            pose_pub.publish(pose)
+            if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
+                cov = PoseWithCovarianceStamped()
+                cov.header = pose.header
+                _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
+                cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
+                pose_cov_pub.publish(cov)
+            self.predicted += e.status == 'predicted'
+        else:
+            self.lost += 1
+        self._publish_status(name, e, **self._stereo.status_args(s))
+        now_ns = self.get_clock().now().nanoseconds
+        t1 = time.perf_counter()
+        with self._stats_lock:
+            self._proc_ms.append((t1 - t0) * 1e3)
+            self._in_node_ms.append((t1 - received) * 1e3)
+            self._latency_ms.append((now_ns - pair.t_ns) / 1e6)
+        self._maybe_publish_overlay(pair.left, rgb_left, [InstrumentEstimate(name, e)])
+
+    def _publish_pose(self, msg: Image, name: str, e: Estimate) -> None:
         pose = PoseStamped()
         pose.header.stamp = msg.header.stamp
         pose.header.frame_id = self.config.frame_id or msg.header.frame_id
         _fill_pose(pose.pose, e.pose_xyz_m, e.pose_uv_angle[2])
-        self._pose_pub.publish(pose)
+        pose_pub, pose_cov_pub, _ = self._pubs[name]
+        pose_pub.publish(pose)
         if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
             cov = PoseWithCovarianceStamped()
             cov.header = pose.header
             _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
             cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
-            self._pose_cov_pub.publish(cov)
+            pose_cov_pub.publish(cov)
 
-    def _publish_status(self, e: Estimate) -> None:
+    def _publish_status(self, name: str, e: Estimate, **stereo: Any) -> None:
         status = DiagnosticStatus()
         status.level = bytes([LEVELS[e.status]])
         status.name = STATUS_NAME
         status.message = e.status
-        status.hardware_id = PSM
-        status.values = [KeyValue(key=k, value=v) for k, v in status_values(e)]
-        self._status_pub.publish(status)
+        status.hardware_id = name
+        status.values = [KeyValue(key=k, value=v) for k, v in status_values(e, **stereo)]
+        self._pubs[name][2].publish(status)
 
-    def _maybe_publish_overlay(self, msg: Image, rgb: np.ndarray, result: Any) -> None:
+    def _maybe_publish_overlay(self, msg: Image, rgb: np.ndarray,
+                               answers: list[InstrumentEstimate]) -> None:
         if self._overlay_pub is None:
             return
         rate = self.config.overlay_max_rate_hz
@@ -227,7 +284,11 @@ class TrackerNode(Node):
         self._last_overlay = now
         out = Image()
         out.header = msg.header
-        fill_image_msg(out, draw_overlay(rgb, result), 'rgb8')
+        if len(answers) == 1:
+            drawn = draw_overlay(rgb, answers[0].estimate.raw)
+        else:
+            drawn = draw_instruments_overlay(rgb, [(a.name, a.estimate) for a in answers])
+        fill_image_msg(out, drawn, 'rgb8')
         self._overlay_pub.publish(out)
 
     # --- diagnostics ----------------------------------------------------------------------
@@ -250,13 +311,14 @@ class TrackerNode(Node):
             'latency_ms_p95': float(np.percentile(lat, 95)),
             'in_node_ms_median': float(np.median(in_node)),
             'in_node_ms_p95': float(np.percentile(in_node, 95)),
+            **(self._stereo.diagnostics_values() if self._stereo is not None else {}),
         }
 
     def _publish_diagnostics(self) -> None:
         values = self.diagnostics_values()
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: tracking'
-        status.hardware_id = PSM
+        status.hardware_id = ','.join(self._instruments.names)
         if values['processed'] == 0:
             status.level, status.message = DiagnosticStatus.WARN, 'no frame tracked yet'
         elif values['lost'] > 0.5 * values['processed']:

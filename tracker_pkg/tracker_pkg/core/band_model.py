@@ -40,6 +40,10 @@ class BandGeometry:
     cap_ellipse_px: float
     extent_px: tuple[float, float]
     radius_px: float
+    # The cylinder model's end caps (None without it): image centres and apparent radii of
+    # the hidden cap A and the visible cap B, for the 3D estimate (core/mono_3d.py).
+    caps_px: tuple[tuple[float, float], tuple[float, float]] | None = None
+    cap_radii_px: tuple[float, float] | None = None
 
 
 def principal_direction(points_px: NDArray[np.float64]) -> tuple[float, float]:
@@ -121,6 +125,8 @@ def band_geometry(band_px: NDArray[np.float64], axis: tuple[float, float],
     e_a = 0.0
     r = 0.5 * width
     radius_px = r
+    caps_px = None
+    cap_radii_px = None
     strip = np.abs(n - 0.5 * (n_min + n_max)) <= strip_px
     if correct_caps and r >= 3.0 and strip.sum() >= 2:
         t1 = float(s[strip].min()) - 0.5
@@ -178,8 +184,10 @@ def band_geometry(band_px: NDArray[np.float64], axis: tuple[float, float],
             s_a, s_b = t1 - radius_ratio * e_a, t2 - e_b
         center_s = sign * (s_a / r_a + s_b / r_b) / (1.0 / r_a + 1.0 / r_b)
         radius_px = 2.0 / (1.0 / r_a + 1.0 / r_b)
+        caps_px = ((mx + s_a * sux, my + s_a * suy), (mx + s_b * sux, my + s_b * suy))
+        cap_radii_px = (r_a, r_b)
     cx = float(mean[0] + center_s * ux)
     cy = float(mean[1] + center_s * uy)
     return BandGeometry(center_px=(cx, cy), width_px=width, length_px=s_hi - s_lo,
                         cap_ellipse_px=e_a, extent_px=(s_lo - center_s, s_hi - center_s),
-                        radius_px=radius_px)
+                        radius_px=radius_px, caps_px=caps_px, cap_radii_px=cap_radii_px)

@@ -285,10 +285,10 @@ class StereoBand:
 
 def image_line(point_px: Sequence[float], direction: Sequence[float]) -> NDArray[np.float64]:
     """Return the homogeneous line (a, b, c) through a point along a direction."""
-    p = np.array([float(point_px[0]), float(point_px[1]), 1.0])
-    q = np.array([float(point_px[0]) + float(direction[0]),
-                  float(point_px[1]) + float(direction[1]), 1.0])
-    return np.cross(p, q)
+    u, v = float(point_px[0]), float(point_px[1])
+    du, dv = float(direction[0]), float(direction[1])
+    # (u, v, 1) x (u + du, v + dv, 1)
+    return np.array([-dv, du, u * dv - v * du])
 
 
 def line_plane(p: NDArray[np.float64], line: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -357,11 +357,16 @@ def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
     from_ends = theta < config.min_epipolar_angle_deg
     axis = None
     if not from_ends:
-        pl = line_plane(cams.p_left, image_line(left.centre_px, left.direction))
-        pr = line_plane(cams.p_right, image_line(right.centre_px, right.direction))
-        try:
-            _, axis = plane_intersection(pl, pr, centre)
-        except ValueError:
+        # The planes' normals' cross product is the axis's direction (plane_intersection's
+        # point is not needed: the centre is on the left ray already).
+        na = line_plane(cams.p_left, image_line(left.centre_px, left.direction))[:3]
+        nb = line_plane(cams.p_right, image_line(right.centre_px, right.direction))[:3]
+        d = np.array([na[1] * nb[2] - na[2] * nb[1], na[2] * nb[0] - na[0] * nb[2],
+                      na[0] * nb[1] - na[1] * nb[0]])
+        n = math.sqrt(float(d @ d))
+        if n > 0.0:
+            axis = d / n
+        else:
             from_ends = True
     if axis is None and left.caps_px is not None and right.caps_px is not None:
         ends = []
@@ -393,11 +398,15 @@ def axis_to_quat_wxyz(axis: Sequence[float]) -> tuple[float, float, float, float
     perpendicular to x and to the optical z axis (y = z_optical x x, normalised; the optical
     y axis when x is along z), z = x x y.
     """
-    x = np.asarray(axis, dtype=np.float64)
-    x = x / np.linalg.norm(x)
-    y = np.cross([0.0, 0.0, 1.0], x)
-    if np.linalg.norm(y) < 1e-9:
-        y = np.array([0.0, 1.0, 0.0])
-    y = y / np.linalg.norm(y)
-    z = np.cross(x, y)
-    return matrix_to_quat_wxyz(np.stack([x, y, z], axis=1))
+    # Plain floats: this runs once a pair, and numpy's small-array calls cost ~0.1 ms here.
+    x0, x1, x2 = (float(c) for c in axis)
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / n, x1 / n, x2 / n
+    # y = z_optical x x = (-x1, x0, 0)
+    ny = math.hypot(x0, x1)
+    if ny < 1e-9:
+        y0, y1, y2 = 0.0, 1.0, 0.0
+    else:
+        y0, y1, y2 = -x1 / ny, x0 / ny, 0.0
+    z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
+    return matrix_to_quat_wxyz(((x0, y0, z0), (x1, y1, z1), (x2, y2, z2)))

@@ -22,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 import time
-from typing import Callable
+from typing import Callable, Protocol
 
 import cv2
 import numpy as np
@@ -31,6 +31,7 @@ from tracker_pkg.core import image_geometry as ig
 from tracker_pkg.core.band_model import band_geometry, principal_direction
 from tracker_pkg.core.fit_line import (axis_extent_px, DirectionResolver, fit_line, principal_axis,
                                        tip_side_cue)
+from tracker_pkg.core.mono_3d import Mono3D, mono_3d
 from tracker_pkg.core.projection import (paper_position_m, PaperCalibration, pinhole_position_m,
                                          PROJECTIONS)
 from tracker_pkg.core.segmentation import (blob_from_contour, clean_mask, find_blobs,
@@ -42,7 +43,7 @@ from tracker_pkg.errors import TrackerConfigError
 METHODS = ('fast', 'paper')
 AXIS_SOURCES = ('shaft', 'band')
 CENTRE_MODELS = ('cylinder', 'centroid')
-DEPTH_SOURCES = ('fixed', 'band_width')
+DEPTH_SOURCES = ('fixed', 'band_width', 'cylinder')
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class TrackerConfig:
     vm_min_area_px: float = 100.0
     projection: str = 'pinhole'
     depth_m: float = 0.1
-    depth_source: str = 'band_width'
+    depth_source: str = 'cylinder'
     paper_calibration: PaperCalibration = field(default_factory=PaperCalibration)
     roi_margin_px: int = 32
     axis_source: str = 'shaft'
@@ -193,6 +194,14 @@ class TrackResult:
     used_roi: bool = False
     partial: bool = False
     timings: TrackTimings = field(default_factory=TrackTimings)
+    # The cylinder model's end caps (fast method): image centres (hidden cap A, visible cap
+    # B) and apparent radii, in the image as it is; None without the model.
+    caps_px: tuple[tuple[float, float], tuple[float, float]] | None = None
+    cap_radii_px: tuple[float, float] | None = None
+    # The 3D axis toward the tip from the cylinder model's caps (depth_source cylinder, with a
+    # camera matrix; core/mono_3d.py) and its out-of-plane tilt (deg); None / NaN otherwise.
+    axis_xyz: tuple[float, float, float] | None = None
+    tilt_deg: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -209,6 +218,8 @@ class _Band:
     extent_px: tuple[float, float]  # along the axis, from centroid_px
     candidates: int
     box: tuple[int, int, int, int]  # x, y, w, h of the contour, full frame
+    caps_px: tuple[tuple[float, float], tuple[float, float]] | None = None
+    cap_radii_px: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -240,6 +251,16 @@ class Expectation:
         du, dv = u - self.centre_px[0], v - self.centre_px[1]
         return du * du + dv * dv <= self.radius_px * self.radius_px
 
+
+class HsvSource(Protocol):
+    """A frame's HSV, region by region (shared by the trackers of several instruments)."""
+
+    def region(self, x0: int, y0: int, x1: int, y1: int) -> NDArray[np.uint8]:
+        """Return the HSV of rgb[y0:y1, x0:x1] (OpenCV units)."""
+
+
+# (centre_px, axis, extent_px along it, width_px) of a band -> its tip probes are not its own
+CueVeto = Callable[[tuple[float, float], tuple[float, float], tuple[float, float], float], bool]
 
 _MAX_SHAFT_FILL = 0.5
 _STRIP_REFITS = 3
@@ -289,6 +310,12 @@ class Tracker:
         self._last_box: tuple[int, int, int, int] | None = None
         self._last_width_px = 0.0
         self._expect: Expectation | None = None
+        # The frame's HSV regions when several trackers share one frame (core/instruments.py);
+        # None: each region is converted here.
+        self._hsv: HsvSource | None = None
+        # Whether the tip-side probes lie on another instrument (core/instruments.py): the cue
+        # there is that instrument's colour, no evidence of this one's tip side.
+        self.cue_veto: CueVeto | None = None
 
     @property
     def camera_matrix(self) -> NDArray[np.float64] | None:
@@ -354,6 +381,10 @@ class Tracker:
         """Drop the region of interest (the next frame searches the full frame or the gate)."""
         self._last_box = None
 
+    def search_region(self, height: int, width: int) -> tuple[int, int, int, int] | None:
+        """Return the region (x0, y0, x1, y1) the next frame is searched in first; None: all."""
+        return None if self.config.method == 'paper' else self._roi(height, width)
+
     def position_m(self, u: float, v: float, depth_m: float, ideal: bool = False
                    ) -> tuple[float, float, float] | None:
         """
@@ -369,20 +400,26 @@ class Tracker:
             return pinhole_position_m(self._k, u, v, depth_m)
         return None
 
-    def track(self, rgb: NDArray[np.uint8]) -> TrackResult:
+    def track(self, rgb: NDArray[np.uint8], hsv: HsvSource | None = None) -> TrackResult:
         """
         Track the band in one RGB frame (H, W, 3), uint8.
 
+        :param hsv: the frame's HSV regions, shared with other trackers of the same frame
+            (``region(x0, y0, x1, y1)``); None: converted here.
         :returns: TrackResult with found=False (and a reason) when the band is not seen.
         """
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f'expected an RGB uint8 image (H, W, 3), got {rgb.dtype} '
                              f'{rgb.shape}')
         t0 = time.perf_counter_ns()
-        if self.config.method == 'paper':
-            result = self._track_paper(rgb, t0)
-        else:
-            result = self._track_fast(rgb, t0)
+        self._hsv = hsv
+        try:
+            if self.config.method == 'paper':
+                result = self._track_paper(rgb, t0)
+            else:
+                result = self._track_fast(rgb, t0)
+        finally:
+            self._hsv = None
         if not result.found:
             self._resolver.mark_lost()
             self._last_box = None
@@ -392,8 +429,8 @@ class Tracker:
 
     def _track_paper(self, rgb: NDArray[np.uint8], t0: int) -> TrackResult:
         c = self.config
-        mask = clean_mask(threshold_hsv(rgb_to_hsv(rgb), c.band_hsv), c.morph_op,
-                          c.morph_kernel_px)
+        mask = clean_mask(threshold_hsv(self._hsv_of(rgb, (0, 0, rgb.shape[1], rgb.shape[0])),
+                                        c.band_hsv), c.morph_op, c.morph_kernel_px)
         blobs = find_blobs(mask, c.min_area_px)
         t1 = time.perf_counter_ns()
         if not blobs:
@@ -422,6 +459,13 @@ class Tracker:
 
     # --- the fast method ------------------------------------------------------------------
 
+    def _hsv_of(self, rgb: NDArray[np.uint8], roi: tuple[int, int, int, int]
+                ) -> NDArray[np.uint8]:
+        x0, y0, x1, y1 = roi
+        if self._hsv is not None:
+            return self._hsv.region(x0, y0, x1, y1)
+        return rgb_to_hsv(rgb[y0:y1, x0:x1])
+
     def _roi(self, height: int, width: int) -> tuple[int, int, int, int] | None:
         if self._last_box is None:
             return None
@@ -440,7 +484,7 @@ class Tracker:
                       ) -> _Band | None:
         c = self.config
         x0, y0, x1, y1 = roi
-        hsv = rgb_to_hsv(rgb[y0:y1, x0:x1])
+        hsv = self._hsv_of(rgb, roi)
         mask = clean_mask(threshold_hsv(hsv, c.band_hsv), c.morph_op, c.morph_kernel_px)
         best, best_area, candidates = None, c.min_area_px, 0
         e = self._expect
@@ -483,7 +527,8 @@ class Tracker:
                      centroid_px=geometry.center_px, axis=axis, rect_corners_px=rect,
                      width_px=geometry.width_px, radius_px=geometry.radius_px,
                      extent_px=geometry.extent_px, candidates=candidates,
-                     box=(bx + x0, by + y0, bw, bh))
+                     box=(bx + x0, by + y0, bw, bh), caps_px=geometry.caps_px,
+                     cap_radii_px=geometry.cap_radii_px)
 
     def _shaft_axis(self, hsv: NDArray[np.uint8], comp: NDArray[np.uint8],
                     comp_xy: tuple[int, int], roi: tuple[int, int, int, int],
@@ -595,6 +640,9 @@ class Tracker:
         c = self.config
         cue = tip_side_cue(rgb, band.centroid_px, band.axis, band.extent_px, band.width_px,
                            c.tip_probe_widths)
+        if self.cue_veto is not None and self.cue_veto(band.centroid_px, band.axis,
+                                                       band.extent_px, band.width_px):
+            cue = math.nan
         direction = self._resolver.resolve(band.axis, cue)
         tip_end = corners[:2].mean(axis=0) - np.asarray(centroid_px)
         if tip_end[0] * direction[0] + tip_end[1] * direction[1] < 0.0:
@@ -611,8 +659,12 @@ class Tracker:
         paper_angle = ig.paper_angle_deg(*direction)
         u, v = centroid_px
         depth_m = c.depth_m
+        axis_xyz, tilt_deg = None, math.nan
         if c.depth_source == 'band_width' and self._k is not None and band.radius_px > 0.0:
             depth_m = float(self._k[0, 0]) * c.band_radius_m / band.radius_px
+        elif c.depth_source == 'cylinder' and self._k is not None and band.radius_px > 0.0:
+            est = self._cylinder_3d(centroid_px, direction, band)
+            depth_m, axis_xyz, tilt_deg = est.xyz_m[2], est.axis, est.tilt_deg
         xyz = self.position_m(u, v, depth_m)
         self._last_box = band.box
         self._last_width_px = band.width_px
@@ -625,4 +677,20 @@ class Tracker:
             angle_deg=angle, paper_angle_deg=paper_angle, xyz_m=xyz, band_area_px=band.area_px,
             marker_area_px=float(marker_area_px), candidates=band.candidates, used_roi=used_roi,
             partial=partial,
-            timings=TrackTimings(_ms(t0, t1), _ms(t1, t2), _ms(t2, t3), _ms(t0, t3)))
+            timings=TrackTimings(_ms(t0, t1), _ms(t1, t2), _ms(t2, t3), _ms(t0, t3)),
+            caps_px=band.caps_px, cap_radii_px=band.cap_radii_px, axis_xyz=axis_xyz,
+            tilt_deg=tilt_deg)
+
+    def _cylinder_3d(self, centroid_px: tuple[float, float], direction: tuple[float, float],
+                     band: _Band) -> Mono3D:
+        """Return the band's 3D centre and axis by the cylinder model (ideal image)."""
+        c = self.config
+        centre = centroid_px
+        caps = band.caps_px
+        if self._dist is not None:
+            pts = self.undistort_px([centroid_px, *(caps or ())])
+            centre = (float(pts[0][0]), float(pts[0][1]))
+            if caps is not None:
+                caps = ((float(pts[1][0]), float(pts[1][1])), (float(pts[2][0]), float(pts[2][1])))
+        return mono_3d(self._k, centre, direction, band.radius_px, c.band_radius_m, caps,
+                       band.cap_radii_px, k_inv=self._k_inv)
