@@ -11,6 +11,7 @@ and dropped frames are driven by the simulator with the helpers below.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 import math
 
@@ -24,6 +25,7 @@ from numpy.typing import NDArray
 POISSON_EXACT_BELOW_E = 100.0
 NOISE_STREAM = 1  # seed streams: (scenario seed, frame index, stream)
 DROP_STREAM = 2
+RIGHT_NOISE_STREAM = 3  # a stereo pair's right eye: noise independent of the left eye's
 DISTORTION_TOLERANCE_PX = 1e-3  # the inverted lens model must reproduce each pixel this well
 MARGIN_EXTRA_PX = 2  # beyond the farthest source pixel: bilinear support and rounding
 ENCODE_LUT_SIZE = 1 << 16
@@ -272,6 +274,7 @@ class CameraPipeline:
         self.effects = effects
         self.width, self.height = width, height
         self.seed = seed
+        self.noise_stream = NOISE_STREAM
         self.margin_px = (0, 0)  # (x, y) the ideal render extends beyond the output
         self._maps: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
         if effects.distortion_on:
@@ -294,6 +297,12 @@ class CameraPipeline:
                               * np.asarray(effects.white_balance, dtype=np.float32))
         self._lut = encode_lut(effects.gamma)
 
+    def with_noise_stream(self, stream: int) -> 'CameraPipeline':
+        """Return the same camera (maps shared, read only) drawing its noise from a stream."""
+        other = copy.copy(self)
+        other.noise_stream = stream
+        return other
+
     @property
     def render_size(self) -> tuple[int, int]:
         """Return (width, height) of the ideal render the pipeline needs."""
@@ -312,7 +321,7 @@ class CameraPipeline:
             img = img * self._vignetting
         if e.exposure != 1.0:
             img = img * np.float32(e.exposure)
-        rng = (frame_rng(self.seed, frame_index, NOISE_STREAM) if e.full_well_e > 0.0
+        rng = (frame_rng(self.seed, frame_index, self.noise_stream) if e.full_well_e > 0.0
                else None)
         signal = sensor_signal(img, e.full_well_e, e.read_noise_e, rng)
         signal *= self._channel_gain

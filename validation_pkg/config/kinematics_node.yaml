@@ -7,8 +7,12 @@
     # <prefix>_<dVRK name>.
     psm_prefix: PSM1
     ecm_prefix: ECM
-    # Site of the camera's optical frame; frame_id of the published poses.
+    # Site of the camera's optical frame; frame_id of the published poses (ECM_left_optical
+    # for a stereo scenario).
     camera_frame: ECM_camera_optical
+    # Stereo eyes at -b/2 and +b/2 along the mono optical x axis (m), as the simulator places
+    # them for camera.stereo.baseline_m; 0.0: the model file's placement [0.0, 0.05].
+    stereo_baseline_m: 0.0
     # Queue depth of the reliable joint-state subscriptions and the pose publishers [1, 100000].
     qos_depth: 100
     # PSM states kept while no ECM state has arrived yet [0, 100000].

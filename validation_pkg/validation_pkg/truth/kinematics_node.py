@@ -5,6 +5,10 @@ Subscribes ``/PSM1/measured_js`` and ``/ECM/measured_js`` (reliable, deep queues
 ``/PSM1/truth/marker_pose`` and ``/PSM1/truth/tool_tip_pose`` (PoseStamped in
 ``ECM_camera_optical``, stamp = the PSM joint state's stamp) with the latest ECM state.
 
+``camera_frame`` is any optical site of the model: in stereo (``camera.stereo``) the pipeline
+sets the left eye's ``ECM_left_optical``, the frame the tracker reports in, and passes the
+scenario's baseline as ``stereo_baseline_m``, so the eyes sit where the simulator put them.
+
 With ``camera_registration_file`` set (a ``register_camera`` output), T_cam_rcm comes from
 that file instead of the ECM's joint states, and the ECM topic is not subscribed: a real
 robot's recording gets its truth from the PSM joint states and the registration.
@@ -36,6 +40,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from sim_pkg.stereo import MAX_STEREO_BASELINE_M
 from validation_pkg.errors import (JointStateError, KinematicsError, RegistrationError,
                                    ValidationError)
 from validation_pkg.registration.registration_file import read_registration
@@ -54,7 +59,12 @@ PARAMETERS = (
     ParamSpec('ecm_prefix', contract.ECM,
               'arm name of the ECM: topic /<ecm>/measured_js, MJCF joints <ecm>_<dVRK name>'),
     ParamSpec('camera_frame', contract.OPTICAL_FRAME,
-              'site of the camera optical frame; frame_id of the published poses'),
+              'site of the camera optical frame; frame_id of the published poses '
+              f'({contract.LEFT_OPTICAL_FRAME} for a stereo scenario)'),
+    ParamSpec('stereo_baseline_m', 0.0,
+              'stereo eyes at -b/2 and +b/2 along the mono optical x axis, as the simulator '
+              "places them for camera.stereo.baseline_m; 0: the model file's placement",
+              0.0, MAX_STEREO_BASELINE_M),
     ParamSpec('qos_depth', 100,
               'queue depth of the reliable joint-state subscriptions and pose publishers',
               *DEPTH_RANGE),
@@ -78,6 +88,7 @@ class KinematicsNodeConfig:
     psm_prefix: str = _DEFAULTS['psm_prefix']
     ecm_prefix: str = _DEFAULTS['ecm_prefix']
     camera_frame: str = _DEFAULTS['camera_frame']
+    stereo_baseline_m: float = _DEFAULTS['stereo_baseline_m']
     qos_depth: int = _DEFAULTS['qos_depth']
     pending_limit: int = _DEFAULTS['pending_limit']
     diagnostics_period_s: float = _DEFAULTS['diagnostics_period_s']
@@ -104,12 +115,13 @@ class KinematicsNode(Node):
         c = self.config
         try:
             self.truth = TruthModel(c.model_path or None, c.psm_prefix, c.ecm_prefix,
-                                    c.camera_frame)
+                                    c.camera_frame, stereo_baseline_m=c.stereo_baseline_m)
         except KinematicsError as exc:
             # Name the parameters that chose the model, the joints and the frame.
             raise KinematicsError(
                 f'{exc} (parameters model_path={c.model_path!r}, psm_prefix={c.psm_prefix!r}, '
-                f'ecm_prefix={c.ecm_prefix!r}, camera_frame={c.camera_frame!r})') from None
+                f'ecm_prefix={c.ecm_prefix!r}, camera_frame={c.camera_frame!r}, '
+                f'stereo_baseline_m={c.stereo_baseline_m!r})') from None
         self._T_cam_rcm = None
         if c.camera_registration_file:
             self._T_cam_rcm = self._read_registration(c.camera_registration_file)

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 import pinocchio as pin
 from sim_pkg.errors import SimError
 from sim_pkg.model_files import scene_model_path
+from sim_pkg.stereo import eye_offset_m
 from tracker_pkg.core.image_geometry import matrix_to_quat_wxyz
 from validation_pkg.errors import JointStateError, KinematicsError
 
@@ -202,13 +203,24 @@ class TruthModel:
     :param model_path: MJCF file (default: ``sim_pkg.model_files.scene_model_path()``).
     :param psm_prefix: MJCF prefix of the PSM's joints (``PSM1`` -> ``PSM1_yaw``).
     :param ecm_prefix: MJCF prefix of the ECM's joints.
+    :param marker_frame: the marker's site (default: the PSM's, ``<psm_prefix>_marker``);
+        ``tooltip_frame`` and ``rcm_frame`` likewise (``<psm_prefix>_tool_tip``, ``_rcm``).
+    :param camera_frame: the optical frame the poses are expressed in: any optical site of
+        the model (``ECM_camera_optical``, the stereo eyes' ``ECM_left_optical``, ...).
+    :param stereo_baseline_m: > 0: place the stereo eyes' optical frames at -b/2 and +b/2
+        along the mono optical frame's x axis, as the simulator does for a scenario's
+        ``camera.stereo.baseline_m``; 0: as the model file places them.
     :raises KinematicsError: the file is missing or unreadable, a joint or a frame is missing.
     """
 
     def __init__(self, model_path: str | Path | None = None, psm_prefix: str = contract.PSM,
                  ecm_prefix: str = contract.ECM, camera_frame: str = CAMERA_FRAME,
-                 marker_frame: str = MARKER_FRAME, tooltip_frame: str = TOOLTIP_FRAME,
-                 rcm_frame: str = RCM_FRAME) -> None:
+                 marker_frame: str | None = None, tooltip_frame: str | None = None,
+                 rcm_frame: str | None = None, stereo_baseline_m: float = 0.0) -> None:
+        # the PSM's own sites by default (PSM2_marker for psm_prefix PSM2, ...)
+        marker_frame = marker_frame or contract.site_name(psm_prefix, 'marker')
+        tooltip_frame = tooltip_frame or contract.site_name(psm_prefix, 'tool_tip')
+        rcm_frame = rcm_frame or contract.site_name(psm_prefix, 'rcm')
         if model_path is None or str(model_path) == '':
             try:
                 model_path = scene_model_path()
@@ -230,11 +242,32 @@ class TruthModel:
         for name in (camera_frame, marker_frame, tooltip_frame, rcm_frame):
             if not self._model.existFrame(name):
                 raise KinematicsError(f'site {name} not in model {path}')
+        if stereo_baseline_m > 0.0:
+            self._place_stereo_eyes(stereo_baseline_m)
         self._cam_id = self._model.getFrameId(camera_frame)
         self._rcm_id = self._model.getFrameId(rcm_frame)
         self._marker_id = self._model.getFrameId(marker_frame)
         self._tooltip_id = self._model.getFrameId(tooltip_frame)
         self._data = self._model.createData()
+
+    def _place_stereo_eyes(self, baseline_m: float) -> None:
+        """Move the stereo eyes' frames to a baseline (the simulator's `eye_offset_m` rule)."""
+        model = self._model
+        if not model.existFrame(CAMERA_FRAME):
+            raise KinematicsError(f'site {CAMERA_FRAME} not in model {self.model_path}')
+        mono = model.frames[model.getFrameId(CAMERA_FRAME)]
+        for eye in contract.STEREO_EYES:
+            name = contract.stereo_optical_frame(eye)
+            if not model.existFrame(name):
+                raise KinematicsError(f'site {name} not in model {self.model_path} (a stereo '
+                                      'baseline needs both eyes)')
+            frame_id = model.getFrameId(name)
+            frame = model.frames[frame_id]
+            if frame.parentJoint != mono.parentJoint:
+                raise KinematicsError(f'site {name} does not move with {CAMERA_FRAME} in '
+                                      f'model {self.model_path}')
+            frame.placement = mono.placement * pin.SE3(np.eye(3), eye_offset_m(eye, baseline_m))
+            model.frames[frame_id] = frame
 
     @property
     def nq(self) -> int:
