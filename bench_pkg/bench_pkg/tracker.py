@@ -28,6 +28,7 @@ import time
 from typing import Any
 
 from bag_pkg.writer import BagWriter
+from bench_pkg.instruments import bench_instruments, format_instruments
 from bench_pkg.report import add_json_option, bench_main, BenchError, report, require, text_table
 from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
                                  TRUTH_MARKER_POSE_TOPIC)
@@ -181,6 +182,8 @@ def run_benchmark(n_frames: int = 300, retrack_copies: int = 2) -> dict[str, Any
     out['per_frame'] = bench_per_frame(frames, k)
     print('  timing retrack_bag ...', file=sys.stderr, flush=True)
     out['retrack'] = bench_retrack(frames, k, retrack_copies)
+    print('  timing two instruments against one ...', file=sys.stderr, flush=True)
+    out['instruments'] = bench_instruments(n_frames)
     return out
 
 
@@ -201,7 +204,8 @@ def format_table(res: dict[str, Any]) -> str:
         f'retrack_bag whole process: {r["retrack_fps_whole_process"]:.0f} frames/s '
         f'({r["frames"]} frames; target >= 300)',
         f'read images only (floor): {r["read_only_fps_whole_process"]:.0f} frames/s '
-        f'(in process {r["read_only_fps_in_process"]:.0f} frames/s)'])
+        f'(in process {r["read_only_fps_in_process"]:.0f} frames/s)']
+        + ([format_instruments(res['instruments'])] if 'instruments' in res else []))
 
 
 def build_parser() -> argparse.ArgumentParser:

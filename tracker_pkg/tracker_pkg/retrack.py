@@ -36,10 +36,12 @@ from tracker_pkg.compressed_image import (check_format, compressed_format_of,
                                           IMAGE_TYPES)
 from tracker_pkg.core.estimator import Estimate, Estimator, EstimatorConfig
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
+from tracker_pkg.core.instruments import InstrumentSet
 from tracker_pkg.core.tracker import Tracker, TrackerConfig, TrackResult
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, RetrackError
 from tracker_pkg.estimate_messages import LEVELS, STATUS_NAME, status_values
 from tracker_pkg.image_conversion import camera_matrix_from_k
+from tracker_pkg.node_config import InstrumentConfig
 
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
@@ -63,6 +65,9 @@ class RetrackOptions:
     compression: str = 'zstd'
     smoother: bool = False
     estimator: EstimatorConfig = EstimatorConfig()
+    # Several instruments (tracker_node's instruments parameter): each with its tracker and
+    # topics, instead of `config` and the three topics above. Empty: one instrument, PSM1.
+    instruments: tuple[InstrumentConfig, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,7 @@ def pose_cdr(stamp_ns: int, frame_id: str, result: TrackResult) -> bytes:
     return pose_stamped_cdr(stamp_ns, frame_id, xyz, angle_deg_to_quat_wxyz(result.angle_deg))
 
 
-def estimate_messages(e: Estimate, frame_id: str
+def estimate_messages(e: Estimate, frame_id: str, name: str = PSM
                       ) -> tuple[bytes | None, bytes | None, bytes]:
     """Return the CDR of an Estimate's PoseStamped, PoseWithCovarianceStamped and status."""
     pose = cov = None
@@ -103,7 +108,7 @@ def estimate_messages(e: Estimate, frame_id: str
             cov = pose_with_covariance_stamped_cdr(
                 e.t_ns, frame_id, e.filtered_xyz_m,
                 angle_deg_to_quat_wxyz(e.filtered.angle_deg), e.covariance_6x6)
-    status = diagnostic_status_cdr(LEVELS[e.status], STATUS_NAME, e.status, PSM,
+    status = diagnostic_status_cdr(LEVELS[e.status], STATUS_NAME, e.status, name,
                                    status_values(e))
     return pose, cov, status
 
@@ -201,15 +206,21 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
             raise RetrackError(_cause_first(
                 f'{in_bag}: no valid camera info on {opts.camera_info_topic} (the pinhole '
                 'projection needs K)', reader.warnings))
+        arms = opts.instruments or (InstrumentConfig(PSM, cfg, opts.pose_topic,
+                                                     opts.pose_cov_topic, opts.status_topic),)
+        outputs = {t for a in arms for t in (a.pose_topic, a.pose_cov_topic, a.status_topic)}
+        prefixes = (TRACKER_PREFIX, *(f'/{a.name}/tracker/' for a in arms))
         copied_topics = [t for t in topics
-                         if t != opts.pose_topic and not t.startswith(TRACKER_PREFIX)
+                         if t not in outputs and not t.startswith(prefixes)
                          and (t not in camera_image_topics(image_topic) or opts.copy_images)]
         try:
             writer = BagWriter(out_bag, compression=opts.compression)
         except BagError as exc:
             raise RetrackError(f'cannot create {out_bag}: {exc}') from None
-        tracker = Tracker(cfg, k)
-        estimator = Estimator(tracker, opts.estimator, keep_history=opts.smoother)
+        trackers = [Tracker(a.tracker.validate(), k) for a in arms]
+        instruments = InstrumentSet([(a.name, Estimator(t, opts.estimator,
+                                                        keep_history=opts.smoother))
+                                     for a, t in zip(arms, trackers)])
         log_times: list[tuple[int, str]] = []
         images = estimates = lost = predicted = bad_images = bad_infos = copied = 0
         total = image_info.message_count
@@ -218,9 +229,10 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 info = topics[name]
                 writer.add_topic(name, info.msg_type, info.offered_qos_profiles or None)
             reliable = [qos_profile(reliability='reliable', depth=100)]
-            writer.add_topic(opts.pose_topic, POSE_TYPE, reliable)
-            writer.add_topic(opts.pose_cov_topic, POSE_COV_TYPE, reliable)
-            writer.add_topic(opts.status_topic, STATUS_TYPE, reliable)
+            for a in arms:
+                writer.add_topic(a.pose_topic, POSE_TYPE, reliable)
+                writer.add_topic(a.pose_cov_topic, POSE_COV_TYPE, reliable)
+                writer.add_topic(a.status_topic, STATUS_TYPE, reliable)
             wanted = copied_topics + ([image_topic] if not opts.copy_images else [])
             for msg in reader.messages(topics=wanted):
                 if msg.topic != image_topic:
@@ -228,8 +240,11 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                     copied += 1
                     if msg.topic == opts.camera_info_topic:
                         try:
-                            tracker.set_camera_matrix(_camera_matrix(msg.data))
-                            tracker.set_distortion(*camera_info_d_from_cdr(msg.data))
+                            k_info = _camera_matrix(msg.data)
+                            d_info = camera_info_d_from_cdr(msg.data)
+                            for tracker in trackers:
+                                tracker.set_camera_matrix(k_info)
+                                tracker.set_distortion(*d_info)
                         except (CameraInfoError, ImageFormatError):
                             bad_infos += 1  # keep the last good K
                     continue
@@ -244,28 +259,33 @@ def retrack_bag(in_bag: str, out_bag: str, config: TrackerConfig | None = None,
                 except ImageFormatError:
                     bad_images += 1
                     continue
-                e = estimator.step(img.stamp_ns, img.rgb)
+                answers = instruments.step(img.stamp_ns, img.rgb)
                 frame_id = opts.frame_id or img.frame_id
-                pose, cov, status = estimate_messages(e, frame_id)
                 t_log = msg.log_time_ns
-                if pose is None:
-                    lost += 1
-                else:
-                    writer.write(opts.pose_topic, pose, t_log, t_log)
-                    estimates += 1
-                    predicted += e.status == 'predicted'
+                for a, answer in zip(arms, answers):
+                    e = answer.estimate
+                    pose, cov, status = estimate_messages(e, frame_id, a.name)
+                    if pose is None:
+                        lost += 1
+                    else:
+                        writer.write(a.pose_topic, pose, t_log, t_log)
+                        estimates += 1
+                        predicted += e.status == 'predicted'
+                    if opts.smoother:
+                        continue
+                    if cov is not None:
+                        writer.write(a.pose_cov_topic, cov, t_log, t_log)
+                    writer.write(a.status_topic, status, t_log, t_log)
                 if opts.smoother:
                     log_times.append((t_log, frame_id))
-                    continue
-                if cov is not None:
-                    writer.write(opts.pose_cov_topic, cov, t_log, t_log)
-                writer.write(opts.status_topic, status, t_log, t_log)
             if opts.smoother:
-                for e, (t_log, frame_id) in zip(estimator.smoothed(), log_times):
-                    _, cov, status = estimate_messages(e, frame_id)
-                    if cov is not None:
-                        writer.write(opts.pose_cov_topic, cov, t_log, t_log)
-                    writer.write(opts.status_topic, status, t_log, t_log)
+                smoothed = [est.smoothed() for est in instruments.estimators]
+                for i, (t_log, frame_id) in enumerate(log_times):
+                    for a, steps in zip(arms, smoothed):
+                        _, cov, status = estimate_messages(steps[i], frame_id, a.name)
+                        if cov is not None:
+                            writer.write(a.pose_cov_topic, cov, t_log, t_log)
+                        writer.write(a.status_topic, status, t_log, t_log)
             writer.close()
         except BagError as exc:
             try:

@@ -7,7 +7,7 @@ import time
 from typing import Any
 
 from common_pkg.cli import run_cli
-from common_pkg.contract import CAMERA_INFO_TOPIC, IMAGE_TOPIC, TRACKER_POSE_TOPIC
+from common_pkg.contract import CAMERA_INFO_TOPIC, IMAGE_TOPIC, PSM, TRACKER_POSE_TOPIC
 from common_pkg.params import unknown_names_message
 # Measured: these two make `retrack_bag --help` take 0.25 s instead of 0.08 s (numpy, OpenCV
 # and the bag reader load). Kept at the top: still instant to a person, and a run takes seconds.
@@ -102,7 +102,11 @@ def _run(args: argparse.Namespace) -> int:
                              camera_info_topic=args.camera_info_topic,
                              pose_topic=args.pose_topic, frame_id=node_cfg.frame_id,
                              copy_images=args.copy_images, smoother=args.smoother,
-                             estimator=node_cfg.estimator)
+                             estimator=node_cfg.estimator,
+                             # Another instrument list than PSM1 alone: each its own topics.
+                             instruments=(node_cfg.instruments
+                                          if [i.name for i in node_cfg.instruments] != [PSM]
+                                          else ()))
     bar = _ProgressBar(PROG, enabled=not args.no_progress and sys.stderr.isatty())
     try:
         stats = retrack_bag(args.in_bag, args.out_bag, node_cfg.tracker, options, bar)

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tracker_pkg.core.estimator import Estimate, Estimator, PREDICTED
 from tracker_pkg.core.segmentation import HsvRange, rgb_to_hsv
-from tracker_pkg.core.tracker import TrackResult
+from tracker_pkg.core.tracker import CueVeto, TrackResult
 
 Box = tuple[int, int, int, int]  # x0, y0, x1, y1 (x1, y1 excluded)
 
@@ -165,13 +165,15 @@ class OcclusionConfig:
     axis) is measured with a biased centre when it is the farther of the two; a band not seen
     at all whose prediction lies within hidden_half_widths band widths is behind it (of two
     the one that lost more of its own area is behind, and a band with at least whole_share of
-    its running area is whole, hidden nowhere).
+    its running area is whole, hidden nowhere). An instrument's last found band marks its
+    body for the others' tip-side cues for body_memory_frames frames.
     """
 
     tip_lengths: float = 2.5
     touch_half_widths: float = 0.75
     hidden_half_widths: float = 1.5
     whole_share: float = 0.92
+    body_memory_frames: int = 150
 
 
 def _band_size_px(raw: TrackResult) -> tuple[float, float] | None:
@@ -243,10 +245,39 @@ class InstrumentSet:
         self.estimators = tuple(e for _, e in estimators)
         self.occlusion = occlusion
         self.last_hsv_conversions = 0
+        # Each instrument's last found band and its frame number: where its body is for the
+        # others' tip-side cues (it moves a few pixels a frame, and its shaft stays in view
+        # while its band is hidden), for up to occlusion.body_memory_frames.
+        self._last_found: list[tuple[int, TrackResult] | None] = [None] * len(self.estimators)
+        self._frame = 0
 
     def __len__(self) -> int:
         """Return the number of instruments."""
         return len(self.estimators)
+
+    def _veto(self, others: Sequence[TrackResult], probe_widths: float) -> CueVeto | None:
+        """
+        Return a tip-cue veto: True when a band's tip-side probes lie on another's body.
+
+        The cue compares the darkness just beyond the band's two ends (dark wrist, grey
+        shaft); where another instrument lies there its shaft or wrist is measured instead,
+        and the direction keeps its continuity rather than flip on that.
+        """
+        found = [r for r in others if r.found]
+        if not found:
+            return None
+        c = self.occlusion
+
+        def veto(centre: tuple[float, float], axis: tuple[float, float],
+                 extent: tuple[float, float], width_px: float) -> bool:
+            gap = 0.15 * width_px + 1.0
+            probe = max(probe_widths * width_px, 3.0)
+            s = np.concatenate([np.linspace(extent[1] + gap, extent[1] + gap + probe, 5),
+                                np.linspace(extent[0] - gap, extent[0] - gap - probe, 5)])
+            points = np.stack([centre[0] + s * axis[0], centre[1] + s * axis[1]], axis=1)
+            return any(body_contains(r, points, c.touch_half_widths, c.tip_lengths)
+                       for r in found)
+        return veto
 
     def _share(self, i: int, raw: TrackResult) -> float:
         """Return the found band's area over its own running area (1 before a model)."""
@@ -289,7 +320,16 @@ class InstrumentSet:
             e.prepare(t_ns)
         h, w = rgb.shape[:2]
         hsv.prepare([e.tracker.search_region(h, w) for e in self.estimators])
+        self._frame += 1
+        memory = self.occlusion.body_memory_frames
+        for i, e in enumerate(self.estimators):
+            others = [last[1] for j, last in enumerate(self._last_found)
+                      if j != i and last is not None and self._frame - last[0] <= memory]
+            e.tracker.cue_veto = self._veto(others, e.tracker.config.tip_probe_widths)
         raws = [e.tracker.track(rgb, hsv) for e in self.estimators]
+        for i, raw in enumerate(raws):
+            if raw.found:
+                self._last_found[i] = (self._frame, raw)
         self.last_hsv_conversions = hsv.conversions
         out = []
         for i, (e, raw) in enumerate(zip(self.estimators, raws)):
@@ -311,6 +351,7 @@ class InstrumentSet:
         """Forget every instrument's state."""
         for e in self.estimators:
             e.reset()
+        self._last_found = [None] * len(self.estimators)
 
 
 __all__ = ['band_hsv_for_rgb', 'band_points_px', 'body_contains', 'check_distinct_colours',

@@ -10,6 +10,7 @@ from validation_pkg.errors import ScoringError
 from validation_pkg.scoring.bag_input import read_scoring_inputs, Topics
 from validation_pkg.scoring.evaluate import evaluate, Evaluation, ScoreOptions
 from validation_pkg.scoring.filtered import score_filtered
+from validation_pkg.scoring.instruments import append_report_section, score_other_instruments
 from validation_pkg.scoring.paper_preset import score_paper_preset
 from validation_pkg.scoring.report import format_table3, write_report_md, write_score_json
 from validation_pkg.scoring.sources import mixed_source_warnings
@@ -49,7 +50,7 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
     evaluation = evaluate(inputs, options)
     scores = evaluation.scores
     # The tracker's filtered output (its status topic) and the paper's published preset.
-    scores['filtered'] = score_filtered(path, evaluation.series)
+    scores['filtered'] = score_filtered(path, evaluation.series, topics.status)
     scores['paper_preset'] = score_paper_preset(evaluation.series)
     scores['bag'] = str(path)
     # Poses from two sources (two pipelines in one domain) make the score meaningless.
@@ -57,6 +58,13 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
                                    topics.estimate: inputs.estimate.t_ns})
     scores['valid'] = not mixed
     scores['warnings'] = mixed + list(scores.get('warnings', []))
+    if topics == Topics():
+        # A recording of several instruments: each scored, pooled, swaps counted (additive:
+        # the keys above stay PSM1's).
+        block = score_other_instruments(path, scores, evaluation.series, options, out_dir,
+                                        inputs.image_size, score_bag)
+        if block is not None:
+            scores['instruments'] = block
     files: list[Path] = []
     if out_dir is not None:
         out = Path(out_dir)
@@ -73,6 +81,8 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
             files.append(write_score_json(out / 'score.json', scores))
             files.append(write_report_md(out / 'report.md', scores, str(path),
                                          [str(p) for p in plots]))
+            if 'instruments' in scores:
+                append_report_section(out / 'report.md', scores['instruments'])
         except OSError as exc:
             raise ScoringError(f'cannot write the outputs to {out}: {exc.strerror or exc}') \
                 from None
