@@ -4,11 +4,12 @@ The channels the scorer needs, read from a recording through bag_pkg's index.
 Only camera info, the truth marker pose, the tracker's marker pose and (when recorded) the
 band's visibility mask are decompressed; the image count comes from the bag's index
 (statistics or metadata), so the time taken does not grow with the camera images in the file.
-Of each mask only its visible (255) and hidden (128) pixel counts are kept.
+Of each mask only its visible (255) and hidden (128) pixel counts are kept; a recording of a
+compressed camera has the mask as PNG on the mask topic + `/compressed`, decoded here.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import importlib
 from pathlib import Path
 import sys
@@ -21,7 +22,8 @@ from common_pkg.stamps import header_ns
 import numpy as np
 from numpy.typing import NDArray
 from rclpy.serialization import deserialize_message
-from tracker_pkg.cdr_messages import parse_image_cdr
+from sim_pkg.mask_transport import decode_mask_png
+from tracker_pkg.cdr_messages import parse_compressed_image_cdr, parse_image_cdr
 from validation_pkg.errors import ScoringError
 
 IMAGE_TOPIC = contract.IMAGE_TOPIC
@@ -78,6 +80,20 @@ def mask_counts(data: bytes | memoryview) -> tuple[int, int, int]:
             int(np.count_nonzero(pixels == MASK_OCCLUDED)))
 
 
+def compressed_mask_counts(data: bytes | memoryview) -> tuple[int, int, int]:
+    """
+    Return (stamp_ns, pixels 255, pixels 128) of a serialized PNG mask (CompressedImage).
+
+    :raises ValueError: not PNG, or not a mono8 image.
+    """
+    msg = parse_compressed_image_cdr(data)
+    if 'png' not in msg.format.lower():
+        raise ValueError(f'mask format {msg.format!r}, expected a PNG')
+    pixels = decode_mask_png(msg.data)
+    return (msg.stamp_ns, int(np.count_nonzero(pixels == MASK_VISIBLE)),
+            int(np.count_nonzero(pixels == MASK_OCCLUDED)))
+
+
 @dataclass
 class PoseSeries:
     """Poses of one topic in receive order: header stamps, log times, positions, rotations."""
@@ -121,6 +137,10 @@ class ScoringInputs:
     # The tracker's per-frame status (stamps, 'tracked' / 'predicted' / 'lost'); None when
     # the recording has no status topic.
     status: tuple[NDArray[np.int64], NDArray[np.str_]] | None = None
+    # What the estimate's orientation carries, from the status's `orientation` key:
+    # 'image_angle' (Rz of the in-image angle: mono, or no status) or 'shaft_axis' (its x axis
+    # is the 3D shaft direction: stereo).
+    estimate_orientation: str = 'image_angle'
 
 
 class Progress:
@@ -203,6 +223,12 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         available = reader.topics
         if reader.message_count == 0 and not reader.truncated:
             raise ScoringError(f'{path}: the bag holds no messages')
+        if topics.camera_info not in available and topics.camera_info == CAMERA_INFO_TOPIC \
+                and contract.LEFT_CAMERA_INFO_TOPIC in available:
+            # A stereo recording: the left eye is the reference (truth and estimate in its
+            # optical frame, Table III from its image).
+            topics = replace(topics, camera_info=contract.LEFT_CAMERA_INFO_TOPIC,
+                             image=contract.LEFT_IMAGE_TOPIC)
         try:
             _check_topic(available, topics.camera_info, CAMERA_INFO_TYPE, 'camera info', path)
             _check_topic(available, topics.truth, POSE_TYPE, 'truth pose', path)
@@ -220,7 +246,12 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
             image_count = available[topics.camera_info].message_count
             warnings.append(f'no image topic {topics.image}: frames.images counts the '
                             f'{topics.camera_info} messages (one per camera frame)')
-        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate, topics.mask,
+        # the mask as recorded: raw mono8, else the PNG of a compressed camera's run
+        mask_topic = topics.mask
+        if mask_topic not in available and mask_topic + contract.COMPRESSED_SUFFIX in available:
+            mask_topic += contract.COMPRESSED_SUFFIX
+        read_mask = mask_counts if mask_topic == topics.mask else compressed_mask_counts
+        wanted = [t for t in (topics.camera_info, topics.truth, topics.estimate, mask_topic,
                               topics.status) if t in available]
         total = sum(available[t].message_count for t in wanted)
         progress = Progress(f'score_bag: reading {path.name}', total if show_progress else 0)
@@ -230,7 +261,7 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
         image_size = (0, 0)
         series: dict[str, list[tuple]] = {topics.truth: [], topics.estimate: []}
         frame_ids: dict[str, set[str]] = {topics.truth: set(), topics.estimate: set()}
-        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0, topics.mask: 0,
+        bad = {topics.camera_info: 0, topics.truth: 0, topics.estimate: 0, mask_topic: 0,
                topics.status: 0}
         masks: list[tuple[int, int, int]] = []
         statuses: list[tuple[int, str]] = []
@@ -252,12 +283,13 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
                             else:
                                 bad[msg.topic] += 1
                         continue
-                    if msg.topic == topics.mask:
-                        masks.append(mask_counts(msg.data))
+                    if msg.topic == mask_topic:
+                        masks.append(read_mask(msg.data))
                         continue
                     if msg.topic == topics.status:
                         values = {kv.key: kv.value for kv in decode_status(msg.data).values}
-                        statuses.append((int(values['stamp_ns']), values.get('status', '')))
+                        statuses.append((int(values['stamp_ns']), values.get('status', ''),
+                                         values.get('orientation', 'image_angle')))
                         continue
                     pose = decode_pose(msg.data)
                 except Exception:  # a corrupt CDR payload: counted, never fatal
@@ -315,14 +347,20 @@ def read_scoring_inputs(path: str | Path, topics: Topics = Topics(),
     except OSError:
         size = 0
     mask = None
-    if topics.mask in available:
+    if mask_topic in available:
         a = np.asarray(masks, dtype=np.int64).reshape(-1, 3)
         mask = MaskSeries(t_ns=a[:, 0], visible_px=a[:, 1], occluded_px=a[:, 2])
     status = None
     if topics.status in available:
-        status = (np.asarray([t for t, _ in statuses], dtype=np.int64),
-                  np.asarray([n for _, n in statuses], dtype=np.str_))
+        status = (np.asarray([t for t, _, _ in statuses], dtype=np.int64),
+                  np.asarray([n for _, n, _ in statuses], dtype=np.str_))
+    orientations = {o for _, _, o in statuses}
+    orientation = 'shaft_axis' if orientations == {'shaft_axis'} else 'image_angle'
+    if len(orientations) > 1:
+        warnings.append(f'the tracker status mixes orientations {sorted(orientations)}: the '
+                        'estimates are scored as Rz(in-image angle), without a 3D axis')
     return ScoringInputs(k_matrix=k_matrix, image_size=image_size, truth=out['truth'],
                          estimate=out['estimate'], image_count=int(image_count),
                          warnings=warnings, truncated=truncated, bag_bytes=size, mask=mask,
-                         status=status, camera_t_ns=np.asarray(camera_t_ns, dtype=np.int64))
+                         status=status, camera_t_ns=np.asarray(camera_t_ns, dtype=np.int64),
+                         estimate_orientation=orientation)

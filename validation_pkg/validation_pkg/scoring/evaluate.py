@@ -33,6 +33,7 @@ from validation_pkg.scoring.detection import (detection_scores, frame_detections
 from validation_pkg.scoring.matching import match_samples, MatchedSamples
 from validation_pkg.scoring.metrics import (angle_series_for_r2, DerivativeOptions, derivatives,
                                             ErrorStats, r2_percent, segments)
+from validation_pkg.scoring.metrics_3d import rmse_3d_keys, scores_3d, Series3D
 
 # The paper's Table III (R^2 in percent).
 PAPER_TABLE3 = {'x': 93.86, 'y': 80.92, 'angle': 99.32, 'overall': 91.36}
@@ -84,6 +85,8 @@ class Evaluation:
     series: MatchedSeries
     # Per truth frame: visibility, estimate, errors (the detection block's inputs).
     detections: FrameDetections | None = None
+    # The 3D errors per matched frame (metrics_3d: the 3D plots).
+    series_3d: Series3D | None = None
 
 
 def _stats(errors: NDArray[np.float64]) -> ErrorStats:
@@ -195,6 +198,11 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
     scores['rmse'] = {k_: v.rmse for k_, v in quantities.items()}
     scores['mean_abs_error'] = {k_: v.mean_abs for k_, v in quantities.items()}
     scores['max_abs_error'] = {k_: v.max_abs for k_, v in quantities.items()}
+    # 3D: position, depth, and the axis when the estimate carries it (metrics_3d).
+    scores['position_3d'], series_3d = scores_3d(
+        t_s, truth_xyz, est_xyz, truth_rot_all[ti], estimate.quat_wxyz[ei],
+        shaft_axis=inputs.estimate_orientation == 'shaft_axis')
+    scores['rmse'].update(rmse_3d_keys(scores['position_3d']))
 
     runs = segments(t_s, d_opts.gap_factor)
     scores['frames'] = {
@@ -233,7 +241,7 @@ def evaluate(inputs: ScoringInputs, options: ScoreOptions = ScoreOptions()) -> E
         detections, frame_period_s=float(np.median(period)) * 1e-9 if period.size else None)
     scores['truncated'] = bool(inputs.truncated)
     scores['warnings'] = warnings
-    return Evaluation(scores=scores, series=series, detections=detections)
+    return Evaluation(scores=scores, series=series, detections=detections, series_3d=series_3d)
 
 
 def _frame_detections(inputs: ScoringInputs, m: MatchedSamples, tol_ns: int,

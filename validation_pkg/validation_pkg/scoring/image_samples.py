@@ -39,15 +39,24 @@ def truth_image_samples(k_matrix: ArrayLike, xyz_m: ArrayLike, quat_wxyz: ArrayL
     return uv, angle, rot
 
 
-def estimate_image_samples(k_matrix: ArrayLike, xyz_m: ArrayLike, quat_wxyz: ArrayLike
+def estimate_image_samples(k_matrix: ArrayLike, xyz_m: ArrayLike, quat_wxyz: ArrayLike,
+                           shaft_axis: bool = False
                            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Return the estimate in the image: pixels (N, 2) through K, angle (N,) of its rotation."""
+    """
+    Return the estimate in the image: pixels (N, 2) through K, angle (N,) of its rotation.
+
+    :param shaft_axis: the orientation's x axis is the 3D shaft (stereo): the angle is that
+        axis projected through K, as the truth's; else the orientation is Rz(in-image angle).
+    """
     xyz = np.asarray(xyz_m, dtype=np.float64).reshape(-1, 3)
     uv = np.full((xyz.shape[0], 2), np.nan)
     front = xyz[:, 2] > 1e-9
     if front.any():
         uv[front] = project_points(k_matrix, xyz[front])
     angle = np.full(xyz.shape[0], np.nan)
+    if shaft_axis:
+        _, angle, _ = truth_image_samples(k_matrix, xyz, quat_wxyz)
+        return uv, angle
     for i, q in enumerate(np.asarray(quat_wxyz, dtype=np.float64).reshape(-1, 4)):
         if np.linalg.norm(q) > 1e-9:
             try:

@@ -51,7 +51,9 @@ def match_samples(inputs: ScoringInputs, tolerance_ns: int = 0) -> MatchedSample
     ei, ti = associate(estimate.t_ns, truth.t_ns, tolerance_ns)
     k = inputs.k_matrix
     truth_uv, truth_angle, truth_rot = truth_image_samples(k, truth.xyz_m, truth.quat_wxyz)
-    est_uv, est_angle = estimate_image_samples(k, estimate.xyz_m, estimate.quat_wxyz)
+    est_uv, est_angle = estimate_image_samples(
+        k, estimate.xyz_m, estimate.quat_wxyz,
+        shaft_axis=inputs.estimate_orientation == 'shaft_axis')
     return MatchedSamples(
         truth=truth, estimate=estimate,
         duplicate_truth=len(inputs.truth) - len(truth),
