@@ -30,6 +30,7 @@ from typing import Any
 from bag_pkg.writer import BagWriter
 from bench_pkg.instruments import bench_instruments, format_instruments
 from bench_pkg.report import add_json_option, bench_main, BenchError, report, require, text_table
+from bench_pkg.stereo_tracker import bench_stereo, format_stereo
 from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
                                  TRUTH_MARKER_POSE_TOPIC)
 import cv2
@@ -184,6 +185,8 @@ def run_benchmark(n_frames: int = 300, retrack_copies: int = 2) -> dict[str, Any
     out['retrack'] = bench_retrack(frames, k, retrack_copies)
     print('  timing two instruments against one ...', file=sys.stderr, flush=True)
     out['instruments'] = bench_instruments(n_frames)
+    print('  timing the stereo tracker against the mono one ...', file=sys.stderr, flush=True)
+    out['stereo'] = bench_stereo(n_frames)
     return out
 
 
@@ -205,7 +208,8 @@ def format_table(res: dict[str, Any]) -> str:
         f'({r["frames"]} frames; target >= 300)',
         f'read images only (floor): {r["read_only_fps_whole_process"]:.0f} frames/s '
         f'(in process {r["read_only_fps_in_process"]:.0f} frames/s)']
-        + ([format_instruments(res['instruments'])] if 'instruments' in res else []))
+        + ([format_instruments(res['instruments'])] if 'instruments' in res else [])
+        + ([format_stereo(res['stereo'])] if 'stereo' in res else []))
 
 
 def build_parser() -> argparse.ArgumentParser:
