@@ -66,7 +66,7 @@
     stereo_max_pending: 4  # stereo: images of one eye waiting for their partner at most
     stereo_max_age_ms: 200.0  # stereo: the longest wait for a partner behind the newest stamp
     stereo_point_sigma_px: 0.3  # stereo: standard deviation of the centre's disparity (px)
-    stereo_line_sigma_px: 0.1  # stereo: standard deviation of the shaft line across it (px)
+    stereo_line_sigma_px: 0.15  # stereo: standard deviation of the shaft line across it (px)
     stereo_min_epipolar_angle_deg: 10.0  # stereo: closer to the rows: axis from the band's ends
     stereo_max_row_error_px: 3.0  # stereo: the right band's row within this of the left's (px)
     instruments: ['PSM1']  # instruments tracked, each by its band colour: PSM1 (band_*, topics above), PSM2

@@ -261,8 +261,11 @@ class BandView:
 class StereoConfig:
     """The triangulation's noise model and degeneracy threshold."""
 
+    # From the measured spread of each alone on suture_stereo's first 5 s (depth sd 0.72 mm
+    # from the points, 0.42 mm from the lines: about 0.2 px and 0.1 px of disparity), in the
+    # same ratio: the line's weight 4 sin^2(theta) times the point's.
     point_sigma_px: float = 0.3
-    line_sigma_px: float = 0.1
+    line_sigma_px: float = 0.15
     min_epipolar_angle_deg: float = 10.0
 
 
