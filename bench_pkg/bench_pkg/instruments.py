@@ -3,9 +3,11 @@ Two instruments against one: the tracker's time per frame (core/instruments.py).
 
 The same frames (two bands: rendered by the simulator's bimanual_suture scenario when it can
 render here, synthetic otherwise) are tracked with the instruments [PSM1] and [PSM1, PSM2]:
-each frame's `InstrumentSet.step` timed, single thread, one and two instrument passes
-interleaved and the best median of each kept (the machine is shared). Target: two at most
-1.6 times one.
+each frame's `InstrumentSet.step` timed in the thread's CPU time (on the shared 2-core
+machine the wall clock also counts the other processes' turns: at a load average of 10 its
+ratio varied from 2.4 to 7.5 between runs, the CPU time's from 1.83 to 1.89), single thread,
+one and two instrument passes interleaved and the best median of each kept. Target: two at
+most 1.6 times one.
 """
 from __future__ import annotations
 
@@ -63,9 +65,9 @@ def bench_instruments(n_frames: int = 300, repeats: int = 3) -> dict[str, Any]:
         tracked = InstrumentSet([(name, Estimator(Tracker(c, k))) for name, c in configs])
         ms, poses = [], 0
         for i, f in enumerate(frames):
-            t0 = time.perf_counter()
+            t0 = time.thread_time_ns()
             answers = tracked.step(i * 33_333_333, f)
-            ms.append((time.perf_counter() - t0) * 1e3)
+            ms.append((time.thread_time_ns() - t0) / 1e6)
             poses += sum(a.estimate.pose_uv_angle is not None for a in answers)
         return float(np.median(ms)), float(np.percentile(ms, 95)), poses
 
@@ -86,5 +88,5 @@ def bench_instruments(n_frames: int = 300, repeats: int = 3) -> dict[str, Any]:
 def format_instruments(res: dict[str, Any]) -> str:
     """Return the one-line summary of bench_instruments."""
     return (f'instruments ({res["frames"]} frames, {res["source"]}): one '
-            f'{res["one_median_ms"]:.3f} ms, two {res["two_median_ms"]:.3f} ms median; '
+            f'{res["one_median_ms"]:.3f} ms, two {res["two_median_ms"]:.3f} ms median CPU; '
             f'ratio {res["ratio_two_to_one"]:.2f} (target <= {res["ratio_target"]:g})')
