@@ -40,6 +40,7 @@ from bag_pkg.reader import BagReader
 from bench_pkg.report import bench_main, BenchError
 from common_pkg.contract import (CLOCK_TOPIC, ECM_JS_TOPIC, IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC,
                                  PSM_JS_TOPIC, TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC)
+from common_pkg.errors import ProjectError
 from common_pkg.output_files import write_text_atomic
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -174,7 +175,13 @@ def run_one(out_dir: Path, duration_s: float, hosts: bool, condition: LinkCondit
         if 'cannot emulate' in last:
             return {'not_measured': last.split('error: ', 1)[-1]}
         raise BenchError(f'run_pipeline {condition.name} failed: {last}')
-    fig = run_figures(out_dir)
+    try:
+        fig = run_figures(out_dir)
+    except ProjectError as err:
+        # e.g. a recorder killed after it did not stop in time on a starved machine: its bag
+        # has no metadata; the other runs still count
+        return {'not_measured': f'run_pipeline {condition.name}: {err}',
+                'returncode': proc.returncode}
     warnings = [line.split('warning: ', 1)[1] for line in proc.stderr.splitlines()
                 if 'warning: ' in line]
     return {**fig, 'returncode': proc.returncode, 'warnings': warnings}
