@@ -126,6 +126,8 @@ class _McapFile:
             self._chunks = summary.chunks
             self._metadata_offsets = [(m.offset, m.length) for m in summary.metadata_indexes
                                       if m.name == 'rosbag2']
+            self._other_metadata = [(m.offset, m.length, m.name)
+                                    for m in summary.metadata_indexes if m.name != 'rosbag2']
             if stats is not None and (stats.channel_message_counts or not stats.message_count):
                 self._counts = dict(stats.channel_message_counts)
             elif all(c.message_index_offsets for c in self._chunks):
@@ -166,6 +168,8 @@ class _McapFile:
                 self._count_loose()
         self._metadata_offsets = [(offset, length) for offset, length, rec in scan.metadata
                                   if rec.name == 'rosbag2']
+        self._other_metadata = [(offset, length, rec.name) for offset, length, rec in scan.metadata
+                                if rec.name != 'rosbag2']
         if self._definitions_missing():
             self._find_definitions_in_chunks()
         self._check_definitions()
@@ -270,6 +274,19 @@ class _McapFile:
     def counts(self) -> Dict[int, int]:
         """Return messages per channel id."""
         return self._counts if self._counts is not None else self._walk_counts()
+
+    def metadata_records(self, name: str) -> List[Dict[str, str]]:
+        """Return the string pairs of every MCAP metadata record of a name, in file order."""
+        found = []
+        for offset, length, record_name in sorted(self._other_metadata):
+            if record_name != name:
+                continue
+            try:
+                found.append(dict(mcap_io.read_metadata_record(self._stream, offset,
+                                                               length).metadata))
+            except BagFormatError as err:
+                self.warnings.append(f'{self.file_path}: metadata record {name}: {err}')
+        return found
 
     def embedded_metadata(self) -> Optional[Dict[str, Any]]:
         """Return the mapping of the last 'rosbag2' MCAP metadata record, if there is one."""
@@ -450,6 +467,9 @@ class _Db3Bag:
     def embedded_metadata(self) -> Optional[Dict[str, Any]]:
         return None
 
+    def metadata_records(self, _name: str) -> List[Dict[str, str]]:
+        return []   # SQLite bags have no metadata records
+
     def message_definition(self, msg_type: str) -> str:
         return self._definitions.get(msg_type, '')
 
@@ -560,6 +580,15 @@ class BagReader:
                             known.serialization_format)
             self._topics = merged
         return self._topics
+
+    def metadata_records(self, name: str) -> List[Dict[str, str]]:
+        """
+        Return the string pairs of every MCAP metadata record named `name`, file by file.
+
+        Records of other tools than this project's writer (and bags written without any)
+        give an empty list; a damaged record is left out with a warning.
+        """
+        return [record for source in self._files for record in source.metadata_records(name)]
 
     @property
     def message_count(self) -> int:

@@ -4,6 +4,9 @@ BagWriter: write a rosbag2 bag directory (MCAP storage) without rosbag2.
 Layout: ``NAME/NAME_0.mcap`` (profile ``ros2``, one ``ros2msg`` schema per type, ``cdr``
 channels with ``offered_qos_profiles`` and ``topic_type_hash`` metadata, zstd chunks, the
 ``rosbag2`` metadata record, a full summary) and ``NAME/metadata.yaml`` (version 9).
+`BagWriter.add_metadata` adds MCAP metadata records of other names (string pairs) to the data
+section as they come: rosbag2 reads only its own ``rosbag2`` record, so other tools ignore
+them, and a recovered bag keeps them.
 
 Chunks come in two lanes: messages of bulky channels (images: types in `BULK_TYPES`, or any
 channel once a message exceeds `large_message_bytes`) go to chunks of their own, so that a
@@ -131,6 +134,7 @@ class BagWriter:
         self._schemas: Dict[str, Schema] = {}
         self._channels: List[Channel] = []
         self._chunks: List[mcap_io.ChunkInfo] = []
+        self._metadata_indexes: List[MetadataIndex] = []   # add_metadata's records
         self._lanes = {'small': _Lane(), 'bulk': _Lane()}
         self._start_ns: Optional[int] = None
         self._end_ns = 0
@@ -201,6 +205,25 @@ class BagWriter:
             self._channels.append(channel)
             record = TopicRecord(topic, msg_type, 0, profiles, type_hash, serialization_format)
             self._topics[topic] = _Topic(record, channel.id, msg_type in BULK_TYPES)
+
+    def add_metadata(self, name: str, values: Dict[str, str]) -> None:
+        """
+        Write an MCAP metadata record now (between chunks), indexed in the summary.
+
+        :param name: the record's name; 'rosbag2' is the writer's own and refused
+        :raises BagWriteError: a closed or failed writer, a bad name or value, or the disk
+        """
+        if name == 'rosbag2' or not name:
+            raise BagWriteError(f'metadata record name {name!r} is reserved or empty')
+        if not all(isinstance(k, str) and isinstance(v, str) for k, v in values.items()):
+            raise BagWriteError(f'metadata record {name}: keys and values must be strings')
+        with self._lock:
+            self._check_open()
+            offset = self._offset
+            data = mcap_io.record_bytes(Metadata(name=name, metadata=dict(values)))
+            self._write(data)
+            self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(data),
+                                                        name=name))
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: Optional[int] = None, sequence: int = 0) -> None:
@@ -410,13 +433,15 @@ class BagWriter:
         counts = {t.channel_id: t.stats.messages for t in self._topics.values()}
         stats = Statistics(
             message_count=sum(counts.values()), schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=0, metadata_count=1,
+            channel_count=len(self._channels), attachment_count=0,
+            metadata_count=1 + len(self._metadata_indexes),
             chunk_count=len(self._chunks), message_start_time=start_ns,
             message_end_time=self._end_ns,
             channel_message_counts={cid: n for cid, n in counts.items() if n})
         summary = mcap_io.summary_section(
             summary_start, list(self._schemas.values()), self._channels, stats, self._chunks,
-            [MetadataIndex(offset=meta_offset, length=len(meta_bytes), name='rosbag2')])
+            self._metadata_indexes
+            + [MetadataIndex(offset=meta_offset, length=len(meta_bytes), name='rosbag2')])
         self._error = None   # finishing may still work after a failed chunk was cut off
         try:
             self._write(meta_bytes, data_end, summary)

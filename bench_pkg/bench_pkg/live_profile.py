@@ -32,6 +32,7 @@ from bag_pkg.writer import BagWriter
 from bench_pkg.report import add_json_option, bench_main, report, require
 from common_pkg.contract import (CAMERA_INFO_TOPIC, ECM_JS_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
                                  PSM_JAW_JS_TOPIC, PSM_JS_TOPIC)
+from common_pkg.output_files import check_outputs, write_text_atomic
 from common_pkg.stamps import ns_to_stamp
 import cv2
 from pyinstrument import Profiler
@@ -104,7 +105,7 @@ def profile(fn: Callable[[], tuple[int, float]], html: Path | None, name: str
     busy_s = sum(s for _, s in tops)
     if html is not None:
         html.mkdir(parents=True, exist_ok=True)
-        (html / f'{name}.html').write_text(profiler.output_html())
+        write_text_atomic(html / f'{name}.html', profiler.output_html())
     return {'frames': frames, 'wall_s': wall_s, 'ms_per_frame': 1e3 * plain_s / plain_frames,
             'busy_ms_per_frame': 1e3 * busy_s / frames,
             'top': [{'function': f, 'ms_per_frame': 1e3 * s / frames,
@@ -342,6 +343,9 @@ def _run(args: argparse.Namespace) -> int:
     unknown = [t for t in only if t not in TARGETS]
     require(not unknown and args.frames >= 2,
             f'unknown target(s) {unknown} or --frames < 2')
+    if args.html is not None:
+        check_outputs([args.html / f'{name}.html' for name in only], force=args.force,
+                      option='--html')
     results = run_profiles(args.frames, only, args.html)
     return report(format_results(results, args.top), results, args.json)
 

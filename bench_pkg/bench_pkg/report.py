@@ -16,6 +16,7 @@ from typing import Any, Callable, Collection, Sequence
 
 from common_pkg.cli import run_cli
 from common_pkg.errors import ProjectError
+from common_pkg.output_files import check_output, write_text_atomic
 
 DISTRIBUTION = 'bench_pkg'
 
@@ -45,7 +46,7 @@ def write_json(path: Path, data: Any) -> None:
     """Write `data` as indented JSON (see `json_safe`), creating the parent folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(json_safe(data), indent=2, default=str) + '\n')
+    write_text_atomic(path, json.dumps(json_safe(data), indent=2, default=str) + '\n')
 
 
 def text_table(rows: Sequence[Sequence[str]], header: Sequence[str] | None = None, *,
@@ -78,9 +79,10 @@ def text_table(rows: Sequence[Sequence[str]], header: Sequence[str] | None = Non
 
 
 def add_json_option(parser: argparse.ArgumentParser) -> None:
-    """Add ``--json FILE`` to a bench's parser."""
+    """Add ``--json FILE`` (and ``--force`` to replace it) to a bench's parser."""
     parser.add_argument('--json', type=Path, default=None, metavar='FILE',
-                        help='also write the figures as JSON')
+                        help='also write the figures as JSON (a new file)')
+    parser.add_argument('--force', action='store_true', help='replace an existing --json FILE')
 
 
 def report(table: str, results: Any, json_path: Path | None) -> int:
@@ -93,5 +95,14 @@ def report(table: str, results: Any, json_path: Path | None) -> int:
 
 def bench_main(parser: argparse.ArgumentParser, run: Callable[[argparse.Namespace], int | None],
                argv: Sequence[str] | None) -> int:
-    """Run a bench's command line through the project's CLI runner; return the exit code."""
-    return run_cli(parser, run, argv, distribution=DISTRIBUTION)
+    """
+    Run a bench's command line through the project's CLI runner; return the exit code.
+
+    A ``--json`` file that exists is refused before the bench runs, unless ``--force``.
+    """
+    def checked(args: argparse.Namespace) -> int | None:
+        if getattr(args, 'json', None) is not None:
+            check_output(args.json, force=getattr(args, 'force', False), option='--json')
+        return run(args)
+
+    return run_cli(parser, checked, argv, distribution=DISTRIBUTION)

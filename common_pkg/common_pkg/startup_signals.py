@@ -1,13 +1,24 @@
 """
 A SIGINT while a node is still starting: one line and exit code 130, never a traceback.
 
-Imported by `common_pkg.node_kit` before rclpy (and so before each node's own heavy imports:
-rclpy, OpenCV, MuJoCo, Pinocchio take 0.1-0.6 s). Until `run_node` has called `rclpy.init`,
-SIGINT (a Ctrl-C, or the pipeline's stop) ends the node with ``<node>: interrupted while
-starting`` and exit code 130; from then on it raises KeyboardInterrupt as Python's own
-handler does (rclpy's handler chains to it: the spin ends, exit 0). Only in a node executable
-(its name ends in ``_node``): a test or a tool that imports the kit keeps Python's
-KeyboardInterrupt. A SIGINT the shell set to ignored (a background job) stays ignored.
+Imported first by every package's ``__init__`` (and by `common_pkg.node_kit`), so before each
+node's own heavy imports (rclpy, OpenCV, MuJoCo, Pinocchio take 0.1-0.6 s). Until `run_node`
+has called `rclpy.init`, SIGINT (a Ctrl-C, or the pipeline's stop) ends the node with
+``<node>: interrupted while starting`` and exit code 130; from then on it raises
+KeyboardInterrupt as Python's own handler does (rclpy's handler chains to it: the spin ends,
+exit 0). Only in a node executable (its name ends in ``_node``): a test or a tool that imports
+the kit keeps Python's KeyboardInterrupt. A SIGINT the shell set to ignored (a background job)
+stays ignored.
+
+Before this module runs, the interpreter itself starts (its ``site`` module, the venv's
+``.pth`` files, the ROS wheels' re-exec: 20-100 ms on a loaded machine), and a SIGINT there
+is Python's KeyboardInterrupt with a traceback. A launcher closes that window by starting the
+node with SIGINT blocked (`block_sigint_in_child` as a ``preexec_fn``; run_pipeline does): the
+mask survives the exec and the re-exec, a SIGINT that arrives meanwhile stays pending, and
+`install` unblocks it once its handler is in place, which then ends the node as above. For a
+node started directly, ``launch_scripts/setup_env`` writes a ``.pth`` that blocks SIGINT in
+this venv's ``*_node`` scripts from the venv's first ``.pth`` line: only the interpreter's
+start before it is left (docs/faults.md, "Not covered").
 """
 import os
 import signal
@@ -30,17 +41,38 @@ def _interrupted_while_starting(_signum: int, _frame: object) -> None:
         sys.stderr.flush()
     except (OSError, ValueError):
         pass
-    raise SystemExit(EXIT_INTERRUPTED)
+    # Not SystemExit: raised inside a C extension's import (rclpy's pybind11 module, OpenCV)
+    # it came out as an ImportError ("... isn't present on the system", exit 1), or the
+    # interpreter's teardown of half-imported modules hung (tracker_node, seen on a loaded
+    # machine). Nothing of the node exists yet (no file, no ROS context) to clean up.
+    os._exit(EXIT_INTERRUPTED)
 
 
 def install() -> bool:
-    """Install the start-up handler in a node executable; return True when it did."""
-    if not _program().endswith('_node'):
-        return False
-    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        return False
-    signal.signal(signal.SIGINT, _interrupted_while_starting)
-    return True
+    """
+    Install the start-up handler in a node executable; return True when it did.
+
+    Then unblock SIGINT if the launcher blocked it (see the module): a pending one is
+    delivered now, to the handler, and the node ends with exit code 130.
+    """
+    installed = False
+    if (_program().endswith('_node')
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        signal.signal(signal.SIGINT, _interrupted_while_starting)
+        installed = True
+    if signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, ()):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    return installed
+
+
+def block_sigint_in_child() -> None:
+    """
+    Block SIGINT in a child before it execs a node (call it from a ``preexec_fn``).
+
+    Only for the project's node executables, whose packages unblock it on import (`install`):
+    another program would never see a SIGINT.
+    """
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
 
 def started() -> None:

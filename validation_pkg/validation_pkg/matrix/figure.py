@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
+from common_pkg.output_files import atomic_path
 import matplotlib
 
 matplotlib.use('Agg')
@@ -47,6 +48,7 @@ def write_matrix_figure(path: Path, cells: Sequence[Cell], title: str) -> Path:
     ax.tick_params(which='minor', length=0)
     ax.set_title(title, fontsize=9, pad=28)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as partial:   # a kill mid-way leaves no half PNG
+        fig.savefig(partial)
     plt.close(fig)
     return path

@@ -20,6 +20,8 @@ from validation_pkg.matrix.runner import (check_methods, discover_scenarios, DOM
 
 PROG = 'run_matrix'
 MAX_JOBS = 8
+# What a matrix writes into --out.
+MATRIX_OUTPUTS = ('matrix.json', 'matrix.md', 'matrix.png', 'runs', 'strips')
 # Two pipelines at a time: each spends much of its wall time starting and stopping (DDS
 # discovery, imports), which the other one fills on 2 cores.
 DEFAULT_JOBS = 2
@@ -80,8 +82,12 @@ def _options(args: argparse.Namespace, argv: list[str]) -> MatrixOptions:
         raise ValidationError(f'--duration {duration:g}: expected > 0')
     out = args.out if args.out is not None else (
         Path('runs') / f'matrix_{datetime.now():%Y%m%d-%H%M%S}')
-    if (out / 'matrix.json').exists() or (out / 'runs').exists():
-        raise ValidationError(f'{out} holds a matrix already: choose another --out')
+    # A matrix's folder is its own: never one with a matrix's files (rescore that with
+    # --rescore), and never a file or folder of the same names written by something else.
+    present = [name for name in MATRIX_OUTPUTS if os.path.lexists(out / name)]
+    if present:
+        raise ValidationError(f'--out {out} holds a matrix already ({", ".join(present)}): '
+                              'choose another --out (or --rescore that folder)')
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:

@@ -29,6 +29,7 @@ import time
 from typing import Any, Callable, Sequence
 
 from common_pkg.contract import DEFAULT_SCENARIO
+from common_pkg.output_files import write_text_atomic
 from sim_pkg.model_files import scenario_names
 from validation_pkg.errors import ScoringError, ValidationError
 from validation_pkg.matrix.strips import write_strip
@@ -370,7 +371,7 @@ class MatrixRunner:
         settings = self.settings()
         out = self.options.out_dir
         write_matrix_json(out / 'matrix.json', cells, settings)
-        (out / 'matrix.md').write_text(matrix_markdown(cells, settings))
+        write_text_atomic(out / 'matrix.md', matrix_markdown(cells, settings))
         if figure and cells:
             # matplotlib only for the figure: importing it with the runner made
             # 'run_matrix --help' take about a second instead of a fraction of one.

@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from common_pkg.output_files import write_text_atomic
 from validation_pkg.scoring.report import json_ready
 
 
@@ -136,8 +137,8 @@ def matrix_json(cells: Sequence[Cell], settings: dict[str, Any]) -> dict[str, An
 
 def write_matrix_json(path: Path, cells: Sequence[Cell], settings: dict[str, Any]) -> Path:
     """Write matrix.json (strict JSON: undefined values are null)."""
-    path.write_text(json.dumps(json_ready(matrix_json(cells, settings)), indent=2,
-                               allow_nan=False) + '\n')
+    write_text_atomic(path, json.dumps(json_ready(matrix_json(cells, settings)), indent=2,
+                                       allow_nan=False) + '\n')
     return path
 
 

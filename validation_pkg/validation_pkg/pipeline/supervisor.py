@@ -19,6 +19,7 @@ import time
 from typing import Callable, Iterable, Sequence
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from common_pkg.startup_signals import block_sigint_in_child
 from validation_pkg.errors import PipelineError
 from validation_pkg.pipeline.graph import NodeSpec
 
@@ -36,7 +37,7 @@ class StopRequested(KeyboardInterrupt):
         self.signum = signum
 
 
-def stop_when_parent_dies(parent_pid: int) -> Callable[[], None]:
+def stop_when_parent_dies(parent_pid: int, block_sigint: bool = False) -> Callable[[], None]:
     """
     Return a preexec_fn that makes the child get SIGINT when this process dies.
 
@@ -44,8 +45,14 @@ def stop_when_parent_dies(parent_pid: int) -> Callable[[], None]:
     every node SIGINT, so each stops as on Ctrl-C and the recorder finishes its bag. The flag
     survives the exec of the node's executable. A parent already gone by then (the race
     between fork and prctl) ends the child before it execs.
+
+    :param block_sigint: start the child with SIGINT blocked, for the project's nodes: a stop
+        in the interpreter's first milliseconds is then held until the node's handler is in
+        place (`common_pkg.startup_signals`), never a KeyboardInterrupt traceback.
     """
     def preexec() -> None:
+        if block_sigint:
+            block_sigint_in_child()
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGINT), 0, 0, 0)
@@ -125,6 +132,8 @@ class NodeProcess:
     process: subprocess.Popen | None = None
     stopped_by_us: bool = False
     killed: bool = False
+    # Started with SIGINT blocked until its handler is in (the project's node executables).
+    block_sigint: bool = False
 
     @property
     def name(self) -> str:
@@ -142,7 +151,8 @@ class NodeProcess:
         with open(self.log_path, 'ab') as log:
             self.process = subprocess.Popen(
                 self.command, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                env=env, start_new_session=True, preexec_fn=stop_when_parent_dies(os.getpid()))
+                env=env, start_new_session=True,
+                preexec_fn=stop_when_parent_dies(os.getpid(), self.block_sigint))
 
     def returncode(self) -> int | None:
         """Return the exit code, or None while it runs."""
@@ -219,8 +229,10 @@ class Supervisor:
         self._stopping = False
         self.escalated = False
         commands = commands or {}
+        # A stand-in command (tests) is not one of the node executables that unblock SIGINT.
         self.nodes = [NodeProcess(s, commands.get(s.name) or node_command(s),
-                                  log_dir / f'{s.name}.log') for s in specs]
+                                  log_dir / f'{s.name}.log', block_sigint=s.name not in commands)
+                      for s in specs]
 
     def _running(self, nodes: Iterable[NodeProcess]) -> list[NodeProcess]:
         return [n for n in nodes if n.process is not None and n.returncode() is None]

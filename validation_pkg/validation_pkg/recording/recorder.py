@@ -18,6 +18,7 @@ from bag_pkg.qos import qos_profile, QosDict
 from bag_pkg.writer import BagWriter
 from common_pkg import contract
 from validation_pkg.errors import RecorderError
+from validation_pkg.recording.publishers import Publisher, publisher_record, PUBLISHERS_RECORD
 
 # The recorded set of the contract (DESIGN.md, "Recordings"); the overlay only when asked.
 # What is recorded by default: the contract's recorded set (the YAML config lists it too).
@@ -192,6 +193,16 @@ class Recording:
             if count != counters.publishers:
                 counters.last_sequence = 0   # another writer: its numbers start afresh
             counters.publishers = count
+
+    def record_publishers(self, topic: str, t_ns: int, publishers: Sequence[Publisher]) -> None:
+        """
+        Write who publishes a topic now into the bag (a ``publishers`` metadata record).
+
+        A write error stops the recording as a message's would; after one, nothing is written.
+        """
+        if self._error is None and not self._stopping:
+            self._guarded(self._writer.add_metadata, PUBLISHERS_RECORD,
+                          publisher_record(topic, t_ns, publishers))
 
     def submit(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int,
                sequence: int = 0) -> bool:

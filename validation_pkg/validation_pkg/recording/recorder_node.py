@@ -36,6 +36,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from validation_pkg.errors import RecorderError
+from validation_pkg.recording.publishers import Publisher, publishers_from_infos
 from validation_pkg.recording.recorder import (adapt_qos_to_offers, DEFAULT_TOPICS,
                                                qos_dict_from_profile, Recording, RecordingSummary)
 
@@ -150,6 +151,7 @@ class RecorderNode(Node):
         self._subscribed: Dict[str, _Subscribed] = {}
         self._type_conflicts: Dict[str, str] = {}
         self._last_written: Dict[str, int] = {}
+        self._graph_publishers: Dict[str, Tuple[Publisher, ...]] = {}
         self._diagnostics = self.create_publisher(DiagnosticArray,
                                                   contract.DIAGNOSTICS_TOPIC, 10)
         self.create_timer(c.discovery_period_s, self._poll_graph)
@@ -167,8 +169,21 @@ class RecorderNode(Node):
                 self.get_logger().error(f'graph query for {topic} failed: {exc}',
                                         throttle_duration_sec=2.0)
                 continue
+            self._note_publishers(topic, infos)
             if infos:
                 self._match_publishers(topic, infos)
+
+    def _note_publishers(self, topic: str, infos: List[Any]) -> None:
+        """Record who publishes a topic when that changed (the scorer's two-source check)."""
+        publishers = publishers_from_infos(infos)
+        if publishers == self._graph_publishers.get(topic, ()):
+            return
+        self._graph_publishers[topic] = publishers
+        self.recording.record_publishers(topic, self.get_clock().now().nanoseconds, publishers)
+        if len(publishers) > 1:
+            self.get_logger().warning(
+                f'{topic} has {len(publishers)} publishers: '
+                f'{", ".join(sorted({p.node for p in publishers}))}')
 
     def _match_publishers(self, topic: str, infos: List[Any]) -> None:
         known = self._subscribed.get(topic)
@@ -270,6 +285,11 @@ class RecorderNode(Node):
 
     def finish(self) -> RecordingSummary:
         """Stop recording: write the queue, finish the bag; return the summary."""
+        try:   # the last graph sample: who still publishes when the recording ends
+            for topic in self.config.topics:
+                self._note_publishers(topic, self.get_publishers_info_by_topic(topic))
+        except Exception:  # noqa: BLE001 - the context may be shut down already; not needed
+            pass
         summary = self.recording.stop()
         for topic in self.config.topics:
             summary.written.setdefault(topic, 0)

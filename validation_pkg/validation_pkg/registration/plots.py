@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from common_pkg.output_files import atomic_path
 import numpy as np
 from validation_pkg.registration.from_bag import BagRegistration
 from validation_pkg.registration.solver import project
@@ -39,7 +40,8 @@ def write_plots(reg: BagRegistration, out_dir: str | Path) -> list[Path]:
     ax.legend(loc='upper right', fontsize=8)
     fig.tight_layout()
     residual_path = out / RESIDUAL_PLOT
-    fig.savefig(residual_path, dpi=110)
+    with atomic_path(residual_path) as partial:   # a kill mid-way leaves no half PNG
+        fig.savefig(partial, dpi=110)
     plt.close(fig)
 
     uv_model = project(d.k_matrix, s.T_cam_rcm, d.xyz_rcm_m, d.dist_coeffs)
@@ -64,6 +66,7 @@ def write_plots(reg: BagRegistration, out_dir: str | Path) -> list[Path]:
     ax.legend(loc='lower right', fontsize=8)
     fig.tight_layout()
     path_path = out / PATH_PLOT
-    fig.savefig(path_path, dpi=110)
+    with atomic_path(path_path) as partial:
+        fig.savefig(partial, dpi=110)
     plt.close(fig)
     return [residual_path, path_path]

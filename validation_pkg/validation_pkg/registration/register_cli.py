@@ -8,10 +8,13 @@ import sys
 
 from common_pkg import contract
 from common_pkg.cli import run_cli
+from common_pkg.output_files import (atomic_bag_dir, bag_inputs, check_output, check_output_bag,
+                                     check_outputs)
 import numpy as np
+from validation_pkg.errors import ValidationError
 from validation_pkg.registration.from_bag import (arm_of_topic, BagRegistration, register_bag,
                                                   RegistrationTopics)
-from validation_pkg.registration.plots import write_plots
+from validation_pkg.registration.plots import PATH_PLOT, RESIDUAL_PLOT, write_plots
 from validation_pkg.registration.registration_file import (DVRK_REFERENCE_FRAME, Registration,
                                                            rounded, utc_now_iso, write_dvrk_json,
                                                            write_registration)
@@ -64,7 +67,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--fit-3d', action='store_true',
                    help="also fit the estimates' 3D positions (Kabsch-Umeyama); meaningful "
                         'for estimates with a measured depth (stereo)')
+    p.add_argument('--force', action='store_true',
+                   help='replace existing output files (and a --truth-bag bag), never an input')
     return p
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before the solve, an output that is an input or exists (without --force)."""
+    inputs = bag_inputs(args.bag) + ([Path(args.model)] if args.model else [])
+    files = [('--out', args.out), ('--dvrk-json', args.dvrk_json)]
+    for option, path in files:
+        if path:
+            check_output(path, inputs, args.force, option)
+    if args.out and args.dvrk_json and Path(args.out).resolve() == Path(args.dvrk_json).resolve():
+        raise ValidationError('--out and --dvrk-json are the same file')
+    if args.plots:
+        check_outputs([Path(args.plots) / n for n in (RESIDUAL_PLOT, PATH_PLOT)], inputs,
+                      args.force, '--plots')
+    if args.truth_bag:
+        check_output_bag(args.truth_bag, inputs, args.force, '--truth-bag')
 
 
 def _stats(reg: BagRegistration, bag: str) -> dict:
@@ -108,6 +129,7 @@ def _say(text: str) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    _check_outputs(args)
     topics = RegistrationTopics(camera_info=args.camera_info_topic,
                                 estimate=args.estimate_topic, psm_js=args.psm_topic,
                                 ecm_js=args.ecm_topic)
@@ -140,7 +162,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.truth_bag:
         _say(f'writing the truth from the registration into {args.truth_bag}')
         model = TruthModel(args.model or None, psm_prefix=arm_of_topic(topics.psm_js))
-        stats = write_truth_bag(args.bag, args.truth_bag, s.T_cam_rcm, model, args.psm_topic)
+        with atomic_bag_dir(args.truth_bag) as partial_bag:
+            stats = write_truth_bag(args.bag, partial_bag, s.T_cam_rcm, model, args.psm_topic)
         print(f'wrote {args.truth_bag} ({stats.truths} truth poses, {stats.rejected} joint '
               'states rejected)')
     return 0

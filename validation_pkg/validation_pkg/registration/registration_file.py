@@ -36,6 +36,7 @@ from typing import Any
 
 from common_pkg import contract
 from common_pkg.errors import YamlInputError
+from common_pkg.output_files import write_text_atomic
 from common_pkg.yaml_io import load_yaml
 import numpy as np
 from numpy.typing import NDArray
@@ -112,7 +113,7 @@ def write_registration(path: str | Path, reg: Registration) -> None:
 def _write_text(path: str | Path, text: str) -> None:
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(text)
+        write_text_atomic(path, text)
     except OSError as exc:
         raise RegistrationError(f'{path}: cannot write: {exc.strerror or exc}') from None
 

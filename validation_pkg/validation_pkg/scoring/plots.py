@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from common_pkg.output_files import atomic_path
 import matplotlib
 
 matplotlib.use('Agg')
@@ -124,7 +125,8 @@ def quantity_figure(series: MatchedSeries, quantity: str, path: str | Path,
                  fontsize=13)
     fig.tight_layout()
     out = Path(path)
-    fig.savefig(out, dpi=110)
+    with atomic_path(out) as partial:   # a kill mid-way leaves no half PNG
+        fig.savefig(partial, dpi=110)
     plt.close(fig)
     return out
 
@@ -152,7 +154,8 @@ def image_plane_figure(series: MatchedSeries, image_size: tuple[int, int], path:
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     out = Path(path)
-    fig.savefig(out, dpi=110)
+    with atomic_path(out) as partial:   # a kill mid-way leaves no half PNG
+        fig.savefig(partial, dpi=110)
     plt.close(fig)
     return out
 

@@ -9,7 +9,7 @@ import sys
 
 from common_pkg import contract
 from common_pkg.cli import run_cli
-from common_pkg.output_files import check_output_dir
+from common_pkg.output_files import bag_inputs, check_output_dir, check_outputs
 import numpy as np
 from validation_pkg.errors import ValidationError
 from validation_pkg.scoring.bag_input import Topics
@@ -17,6 +17,11 @@ from validation_pkg.scoring.evaluate import ScoreOptions
 from validation_pkg.scoring.metrics import DerivativeOptions
 from validation_pkg.scoring.report import json_ready
 from validation_pkg.scoring.score import score_bag
+
+# What score_bag writes into --out: these two and the plots, PNG files whose set depends on
+# the recording (a test keeps every file written one of these).
+SCORE_FILES = ('score.json', 'report.md')
+PLOT_PATTERN = '*.png'
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--camera-info-topic', default=contract.CAMERA_INFO_TOPIC)
     p.add_argument('--image-topic', default=contract.IMAGE_TOPIC)
     p.add_argument('--json', action='store_true', help='print score.json to stdout as well')
+    p.add_argument('--force', action='store_true',
+                   help='replace the score files already in --out (never the recording)')
     return p
 
 
@@ -97,7 +104,11 @@ def _options(args: argparse.Namespace) -> tuple[ScoreOptions, Topics]:
 def _run(args: argparse.Namespace) -> int:
     options, topics = _options(args)
     if args.out is not None:
-        check_output_dir(args.out, inputs=[args.bag])
+        inputs = bag_inputs(args.bag) + ([Path(args.calibration)] if args.calibration else [])
+        check_output_dir(args.out, inputs=inputs)
+        out = Path(args.out)
+        plots = [] if args.no_plots else sorted(out.glob(PLOT_PATTERN))
+        check_outputs([out / name for name in SCORE_FILES] + plots, inputs, args.force)
     # Absurd but finite values (a position of 1e300 m) overflow into inf and NaN, which the
     # scores report as n/a: numpy's warnings about it would only clutter stderr.
     with np.errstate(over='ignore', invalid='ignore', divide='ignore'):
