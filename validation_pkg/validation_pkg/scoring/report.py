@@ -6,8 +6,10 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
+from common_pkg.output_files import write_text_atomic
 from validation_pkg.scoring.evaluate import PAPER_TABLE3
 from validation_pkg.scoring.filtered import filtered_section
+from validation_pkg.scoring.metrics_3d import section_3d
 from validation_pkg.scoring.paper_preset import paper_preset_section
 
 TABLE3_ROWS = (('x', 'X position'), ('y', 'Y position'), ('angle', 'Rotation'),
@@ -36,7 +38,7 @@ def json_ready(value: Any) -> Any:
 def write_score_json(path: str | Path, scores: dict[str, Any]) -> Path:
     """Write score.json (strict JSON: undefined values are null)."""
     out = Path(path)
-    out.write_text(json.dumps(json_ready(scores), indent=2, allow_nan=False) + '\n')
+    write_text_atomic(out, json.dumps(json_ready(scores), indent=2, allow_nan=False) + '\n')
     return out
 
 
@@ -76,8 +78,12 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
     r2, chain = scores['r2_percent'], scores.get('paper_chain', {})
     chain_r2 = chain.get('r2_percent', {}) if chain.get('evaluated') else {}
     vel, acc = scores['r2_velocity_percent'], scores['r2_acceleration_percent']
-    lines = [f'# Score of `{bag}`', '',
-             '## Table III: R^2 (%), eq. 33', '']
+    lines = [f'# Score of `{bag}`', '']
+    if scores.get('valid') is False:
+        # First, before any number: the numbers compare poses of different sources.
+        lines += ['**This score is invalid**: the recording mixes more than one source.', '']
+        lines += [f'- {reason}' for reason in scores.get('invalid_reasons', [])] + ['']
+    lines += ['## Table III: R^2 (%), eq. 33', '']
     lines += _md_table(
         ['', 'ours: pixels / degrees', "ours: paper's chain (cm)", 'paper', 'velocity',
          'acceleration'],
@@ -92,6 +98,7 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
                   f"rotation (eq. 24) = {_coeffs(chain.get('rotation_coeffs'))}.", '']
     else:
         lines += [f"Paper's chain not evaluated: {chain.get('reason', 'n/a')}.", '']
+    lines += section_3d(scores)
     before = scores.get('paper_chain_before_calibration', {})
     if before.get('evaluated') and chain.get('evaluated'):
         b, a = before['r2_percent'], chain['r2_percent']
@@ -139,7 +146,7 @@ def write_report_md(path: str | Path, scores: dict[str, Any], bag: str,
         lines += ['', '## Plots', '']
         lines += [f'![{Path(p).stem}]({Path(p).name})' for p in plots]
     out = Path(path)
-    out.write_text('\n'.join(lines) + '\n')
+    write_text_atomic(out, '\n'.join(lines) + '\n')
     return out
 
 

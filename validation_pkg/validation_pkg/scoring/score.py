@@ -13,7 +13,7 @@ from validation_pkg.scoring.filtered import score_filtered
 from validation_pkg.scoring.instruments import append_report_section, score_other_instruments
 from validation_pkg.scoring.paper_preset import score_paper_preset
 from validation_pkg.scoring.report import format_table3, write_report_md, write_score_json
-from validation_pkg.scoring.sources import mixed_source_warnings
+from validation_pkg.scoring.sources import mixed_source_warnings, publisher_warnings
 
 
 @dataclass
@@ -56,7 +56,14 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
     # Poses from two sources (two pipelines in one domain) make the score meaningless.
     mixed = mixed_source_warnings({topics.truth: inputs.truth.t_ns,
                                    topics.estimate: inputs.estimate.t_ns})
+    # The recorder's publisher records (none in another tool's bag): two GIDs on a topic.
+    end_ns = max([int(s.log_ns.max()) for s in (inputs.truth, inputs.estimate) if len(s)],
+                 default=0)
+    two = publisher_warnings(path, [topics.truth, topics.estimate, topics.camera_info,
+                                    topics.image], end_ns)
+    mixed = two + mixed
     scores['valid'] = not mixed
+    scores['invalid_reasons'] = mixed
     scores['warnings'] = mixed + list(scores.get('warnings', []))
     if topics == Topics():
         # A recording of several instruments: each scored, pooled, swaps counted (additive:
@@ -74,9 +81,11 @@ def score_bag(path: str | Path, out_dir: str | Path | None = None,
             if options.plots:
                 # matplotlib only when plotting: importing it at the top made
                 # 'score_bag --help' take 0.9-1.3 s instead of 0.3 s (and --no-plots runs).
+                from validation_pkg.scoring.metrics_3d import write_plots_3d
                 from validation_pkg.scoring.plots import write_plots
                 plots = write_plots(evaluation.series, out, inputs.image_size,
                                     options.derivatives)
+                plots += write_plots_3d(evaluation.series_3d, out)
             files += plots
             files.append(write_score_json(out / 'score.json', scores))
             files.append(write_report_md(out / 'report.md', scores, str(path),
