@@ -51,10 +51,6 @@ def mixed_source_warnings(series: dict[str, NDArray[np.int64]]) -> list[str]:
     return [w for w in found if w]
 
 
-def _describe(sample: PublisherSample) -> str:
-    return ', '.join(f'{p.node} (gid {p.gid[:16]})' for p in sample.publishers)
-
-
 def two_publisher_problem(topic: str, samples: list[PublisherSample], end_ns: int) -> str | None:
     """
     Return why a topic's recorded publishers are two sources, else None.
@@ -62,20 +58,25 @@ def two_publisher_problem(topic: str, samples: list[PublisherSample], end_ns: in
     :param samples: the topic's samples in time order.
     :param end_ns: the end of the recording (log time), for a pair still there at the end.
     """
+    # A new endpoint's node may not be known yet (rmw's placeholder name, seen in
+    # recordings): its name is the one a later sample gives its GID, and while there is none
+    # it counts as any name, so that a restarted node sampled that early is still a
+    # replacement (a second source lasts longer than the window all the same).
+    names = {p.gid: p.node for s in samples for p in s.publishers if not is_unknown_node(p.node)}
     for i, sample in enumerate(samples):
         if len(sample.publishers) < 2:
             continue
         until_ns = next((s.t_ns for s in samples[i + 1:] if len(s.publishers) < 2),
                         max(end_ns, samples[-1].t_ns))
-        # A new endpoint's node may not be known yet (rmw's placeholder name, seen in a
-        # recording): it counts as any name, so that a restarted node sampled that early is
-        # still a replacement; a second source lasts longer than the window all the same.
-        same_node = len({p.node for p in sample.publishers if not is_unknown_node(p.node)}) <= 1
+        nodes = [names.get(p.gid, p.node) for p in sample.publishers]
+        same_node = len({n for n in nodes if not is_unknown_node(n)}) <= 1
         if same_node and until_ns - sample.t_ns < REPLACEMENT_WINDOW_NS:
             continue   # a node restarted while the killed one was still in the graph
-        return (f'SCORE INVALID: {topic} has {len(sample.publishers)} publishers: '
-                f'{_describe(sample)}: more than one source publishes it (another pipeline '
-                'or node in the same ROS domain?)')
+        described = ', '.join(f'{n} (gid {p.gid[:16]})'
+                              for n, p in sorted(zip(nodes, sample.publishers)))
+        return (f'SCORE INVALID: {topic} has {len(sample.publishers)} publishers: {described}: '
+                'more than one source publishes it (another pipeline or node in the same ROS '
+                'domain?)')
     return None
 
 
