@@ -115,6 +115,51 @@
                 <site name="ECM_camera_optical" pos="0.0 0.0 0.0" quat="0.7071067811865476 0.0 0.0 -0.7071067811865475" size="0.002" rgba="0 1 1 0" group="3"/>
                 <camera name="ECM_camera" pos="0.0 0.0 0.0" quat="4.3297802811774664e-17 0.7071067811865475 -0.7071067811865476 -4.3297802811774664e-17" fovy="60.0"/>
                 <light name="ECM_scope_light" pos="0 0 0" dir="0.0 0.0 1.0" mode="fixed" directional="false" castshadow="false" diffuse="0.55 0.55 0.55" specular="0.15 0.15 0.15" attenuation="1 0 0" cutoff="70" exponent="2"/>
+                <site name="ECM_left_optical" pos="0.0 0.00275 0.0" quat="0.7071067811865476 0.0 0.0 -0.7071067811865475" size="0.002" rgba="0 1 1 0" group="3"/>
+                <camera name="ECM_left" pos="0.0 0.00275 0.0" quat="4.3297802811774664e-17 0.7071067811865475 -0.7071067811865476 -4.3297802811774664e-17" fovy="60.0"/>
+                <site name="ECM_right_optical" pos="0.0 -0.00275 0.0" quat="0.7071067811865476 0.0 0.0 -0.7071067811865475" size="0.002" rgba="0 1 1 0" group="3"/>
+                <camera name="ECM_right" pos="0.0 -0.00275 0.0" quat="4.3297802811774664e-17 0.7071067811865475 -0.7071067811865476 -4.3297802811774664e-17" fovy="60.0"/>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+      <body name="PSM2_base" pos="0.0 0.02474873734152916 0.08510407640085653" quat="-0.0 0.0 0.07088902009067924 0.9974842088126424">
+        <site name="PSM2_rcm" size="0.002" rgba="1 1 0 0" group="3"/>
+        <body name="PSM2_link1" pos="0.0 0.0 0.0" quat="0.5 0.5 -0.5 0.5" gravcomp="1">
+          <inertial pos="0.0 0.0 0.0" mass="0.8" diaginertia="0.004 0.004 0.002"/>
+          <joint name="PSM2_yaw" type="hinge" axis="0 0 1" range="-1.588 1.588" armature="0.05" damping="0.05"/>
+          <body name="PSM2_link2" pos="0.0 0.0 0.0" quat="0.5 -0.5 -0.5 -0.5" gravcomp="1">
+            <inertial pos="0.0 0.0 0.0" mass="0.6" diaginertia="0.003 0.003 0.001"/>
+            <joint name="PSM2_pitch" type="hinge" axis="0 0 1" range="-0.925025 0.925025" armature="0.05" damping="0.05"/>
+            <body name="PSM2_link3" pos="0.0 0.4318 -2.6440124393591356e-17" quat="0.7071067811865476 0.7071067811865475 0.0 0.0" gravcomp="1">
+              <inertial pos="0.0 0.0 0.1" mass="0.3" diaginertia="0.001 0.001 0.0002"/>
+              <joint name="PSM2_insertion" type="slide" axis="0 0 1" range="0.0 0.24" armature="0.5" damping="0.5"/>
+              <body name="PSM2_link4" pos="0.0 0.0 0.4162" quat="1.0 0.0 0.0 0.0" gravcomp="1">
+                <inertial pos="0.0 0.0 -0.2" mass="0.05" diaginertia="0.0007 0.0007 4e-07"/>
+                <joint name="PSM2_roll" type="hinge" axis="0 0 1" range="-4.53786 4.53786" armature="0.001" damping="0.001"/>
+                <geom name="PSM2_shaft" type="cylinder" size="0.004" fromto="0 0 -0.4162 0 0 -0.004" rgba="0.62 0.63 0.65 1.0" material="metal" group="4"/>
+                <geom name="PSM2_band" type="cylinder" size="0.0042 0.01" pos="0 0 -0.025" rgba="0.05 0.25 0.9 1.0" group="4"/>
+                <geom name="PSM2_clevis" type="cylinder" size="0.0038" fromto="0 0 -0.004 0 0 0.0015" rgba="0.13 0.13 0.14 1.0" group="4"/>
+                <site name="PSM2_marker" pos="0 0 -0.025" quat="0.7071067811865476 0.0 -0.7071067811865475 0.0" size="0.002" rgba="1 0 1 0" group="3"/>
+                <body name="PSM2_link5" pos="0.0 0.0 0.0" quat="0.5 -0.5 -0.5 -0.5" gravcomp="1">
+                  <inertial pos="0.004 0.0 0.0" mass="0.004" diaginertia="2e-08 2e-08 2e-08"/>
+                  <joint name="PSM2_wrist_pitch" type="hinge" axis="0 0 1" range="-1.39626 1.39626" armature="0.0002" damping="0.0001"/>
+                  <geom name="PSM2_wrist" type="capsule" size="0.0028" fromto="0 0 0 0.0091 0 0" rgba="0.13 0.13 0.14 1.0" group="4"/>
+                  <body name="PSM2_link6" pos="0.0091 0.0 0.0" quat="0.5 -0.5 -0.5 -0.5" gravcomp="1">
+                    <inertial pos="0.0 0.0 0.0" mass="0.003" diaginertia="1e-08 1e-08 1e-08"/>
+                    <joint name="PSM2_wrist_yaw" type="hinge" axis="0 0 1" range="-1.39626 1.39626" armature="0.0002" damping="0.0001"/>
+                    <site name="PSM2_tool_tip" pos="0.0 0.0 0.0" quat="0.5 -0.5 0.5 0.5" size="0.002" rgba="0 1 1 0" group="3"/>
+                    <body name="PSM2_jaw_fixed" pos="0.0 0.0 0.0" quat="0.5 -0.5 0.5 0.5">
+                      <geom name="PSM2_jaw_fixed" type="box" size="0.0012 0.0008 0.006" pos="0 -0.0009 0.006" rgba="0.13 0.13 0.14 1.0" group="4"/>
+                    </body>
+                    <body name="PSM2_jaw_link" pos="0.0 0.0 0.0" quat="0.5 -0.5 0.5 0.5" gravcomp="1">
+                      <inertial pos="0.0 0.0 0.006" mass="0.002" diaginertia="5e-09 5e-09 5e-09"/>
+                      <joint name="PSM2_jaw" type="hinge" axis="1 0 0" range="-0.698132 1.39626" armature="0.0001" damping="5e-05"/>
+                      <geom name="PSM2_jaw_moving" type="box" size="0.0012 0.0008 0.006" pos="0 0.0009 0.006" rgba="0.13 0.13 0.14 1.0" group="4"/>
+                    </body>
+                  </body>
+                </body>
               </body>
             </body>
           </body>
@@ -194,5 +239,12 @@
     <position name="ECM_pitch_servo" joint="ECM_pitch" kp="2250.0" kv="20.999999999999996" ctrlrange="-0.76794 1.1344"/>
     <position name="ECM_insertion_servo" joint="ECM_insertion" kp="11250.0" kv="105.0" ctrlrange="0.0 0.255"/>
     <position name="ECM_roll_servo" joint="ECM_roll" kp="112.5" kv="1.0499999999999998" ctrlrange="-1.552 1.552"/>
+    <position name="PSM2_yaw_servo" joint="PSM2_yaw" kp="1125.0" kv="10.499999999999998" ctrlrange="-1.588 1.588"/>
+    <position name="PSM2_pitch_servo" joint="PSM2_pitch" kp="1125.0" kv="10.499999999999998" ctrlrange="-0.925025 0.925025"/>
+    <position name="PSM2_insertion_servo" joint="PSM2_insertion" kp="11250.0" kv="105.0" ctrlrange="0.0 0.24"/>
+    <position name="PSM2_roll_servo" joint="PSM2_roll" kp="22.5" kv="0.21" ctrlrange="-4.53786 4.53786"/>
+    <position name="PSM2_wrist_pitch_servo" joint="PSM2_wrist_pitch" kp="4.5" kv="0.041999999999999996" ctrlrange="-1.39626 1.39626"/>
+    <position name="PSM2_wrist_yaw_servo" joint="PSM2_wrist_yaw" kp="4.5" kv="0.041999999999999996" ctrlrange="-1.39626 1.39626"/>
+    <position name="PSM2_jaw_servo" joint="PSM2_jaw" kp="2.25" kv="0.020999999999999998" ctrlrange="-0.698132 1.39626"/>
   </actuator>
 </mujoco>

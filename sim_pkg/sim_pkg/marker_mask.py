@@ -9,12 +9,14 @@ footprint minus the visible pixels is the hidden part. Fog does not hide the ban
 """
 from __future__ import annotations
 
+from typing import Mapping, Sequence
+
 import cv2
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 from sim_pkg.scene_conditions import SHOWN_GROUP
-from sim_pkg.scene_generator import BAND_GROUP
+from sim_pkg.scene_generator import BAND_GROUP, HIDDEN_GROUP
 
 VISIBLE = 255
 HIDDEN = 128
@@ -64,9 +66,13 @@ class MarkerMaskRenderer:
 
     def __init__(self, renderer: mujoco.Renderer, camera_id: int, band_geom: int,
                  model: mujoco.MjModel | None = None, fovy_deg: float | None = None,
-                 source_map: NDArray[np.float64] | None = None) -> None:
+                 source_map: NDArray[np.float64] | None = None,
+                 arms: Mapping[str, tuple[int, Sequence[int]]] | None = None) -> None:
         """
         Use an existing renderer; segmentation is switched on only while the mask renders.
+
+        :param arms: for several instruments (`render_arms`), each arm's band geom and the
+            geoms of its footprint (band and shaft); model names the model they are on.
 
         :param fovy_deg: the camera's field of view for these renders (the wider one of a
             render with a distortion margin; model then names the model to set it on).
@@ -84,6 +90,7 @@ class MarkerMaskRenderer:
         self._buffer = np.empty((renderer.height, renderer.width, 3), dtype=np.uint8)
         self._all = _option((SHOWN_GROUP, BAND_GROUP))
         self._band = _option((BAND_GROUP,))
+        self._arms = dict(arms or {})
 
     def _update(self, data: mujoco.MjData, option: mujoco.MjvOption) -> None:
         if self._fovy_deg is None or self._model is None:
@@ -100,9 +107,14 @@ class MarkerMaskRenderer:
     def _band_pixels(self, data: mujoco.MjData, option: mujoco.MjvOption
                      ) -> NDArray[np.bool_]:
         """Return where the band is in an id-colour render with the given geom groups."""
+        return self._bands_pixels(data, option, (self.band_geom,))[0]
+
+    def _bands_pixels(self, data: mujoco.MjData, option: mujoco.MjvOption,
+                      band_geoms: Sequence[int]) -> list[NDArray[np.bool_]]:
+        """Return where each band is in one id-colour render with the given geom groups."""
         r = self._renderer
         self._update(data, option)
-        colour = id_colour(r.scene, self.band_geom)
+        colours = [id_colour(r.scene, geom) for geom in band_geoms]
         flags = r.scene.flags
         saved = flags.copy()
         # the id colours read as an rgb8 image: the renderer's own int32 segmentation output
@@ -117,20 +129,52 @@ class MarkerMaskRenderer:
             rgb = r.render(out=self._buffer)
         finally:
             np.copyto(flags, saved)
-        if colour is None:
-            return np.zeros(rgb.shape[:2], dtype=bool)
-        if r.scene.ngeom < 255:
-            # every id fits the red byte (green and blue are 0 for all): one compare, 4x faster
-            return rgb[..., 0] == colour[0]
-        return (rgb[..., 0] == colour[0]) & (rgb[..., 1] == colour[1]) \
-            & (rgb[..., 2] == colour[2])
+        out = []
+        for colour in colours:
+            if colour is None:
+                out.append(np.zeros(rgb.shape[:2], dtype=bool))
+            elif r.scene.ngeom < 255:
+                # every id fits the red byte (green and blue are 0 for all): one compare, 4x
+                # faster
+                out.append(rgb[..., 0] == colour[0])
+            else:
+                out.append((rgb[..., 0] == colour[0]) & (rgb[..., 1] == colour[1])
+                           & (rgb[..., 2] == colour[2]))
+        return out
 
     def render(self, data: mujoco.MjData) -> NDArray[np.uint8]:
         """Return the mask (H x W, uint8, top row first) of the current state."""
         visible = self._band_pixels(data, self._all)
         footprint = self._band_pixels(data, self._band)
-        mask = mask_from_pixels(visible, footprint)
+        return self._published(mask_from_pixels(visible, footprint))
+
+    def _published(self, mask: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """Return a mask of the render resampled to the published image (the lens's map)."""
         if self._maps is not None:
             mask = cv2.remap(mask, self._maps[0], self._maps[1], cv2.INTER_NEAREST,
                              borderMode=cv2.BORDER_CONSTANT, borderValue=ABSENT)
         return mask
+
+    def render_arms(self, data: mujoco.MjData) -> dict[str, NDArray[np.uint8]]:
+        """
+        Return every arm's mask of the current state, by arm name.
+
+        One render of every opaque geom gives each band's visible pixels (another arm in
+        front of a band hides it: 128); each band's footprint comes from a render of the
+        footprint group with the other arms' band and shaft moved out of it for that render,
+        so that another arm never shrinks a band's footprint.
+        """
+        arms = list(self._arms.items())
+        visible = self._bands_pixels(data, self._all, [band for _, (band, _) in arms])
+        groups = self._model.geom_group
+        masks = {}
+        for i, (arm, (band, _)) in enumerate(arms):
+            others = [g for other, (_, geoms) in arms if other != arm for g in geoms]
+            saved = groups[others].copy()
+            groups[others] = HIDDEN_GROUP
+            try:
+                footprint = self._bands_pixels(data, self._band, (band,))[0]
+            finally:
+                groups[others] = saved
+            masks[arm] = self._published(mask_from_pixels(visible[i], footprint))
+        return masks

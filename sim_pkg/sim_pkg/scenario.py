@@ -11,17 +11,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO
+from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO, PSM
 from common_pkg.errors import YamlInputError
 from common_pkg.yaml_io import load_yaml
 from sim_pkg import dh
+from sim_pkg.arms_config import DEFAULT_ARMS, DEFAULT_BANDS_RGB, parse_arms, parse_instruments
+from sim_pkg.bimanual import all_preset_params, BIMANUAL_ARMS, is_bimanual
 from sim_pkg.camera_effects import CameraEffects
 from sim_pkg.errors import ScenarioError, TrajectoryError
 from sim_pkg.model_files import scenario_path
 from sim_pkg.scene_config import (EcmMotion, LightSpec, mapping, MaterialsConfig, parse_ecm_motion,
                                   parse_light, parse_materials, parse_scene, SceneConfig)
 from sim_pkg.scene_generator import SCENE_OBJECT_SLOTS
-from sim_pkg.trajectories import params_from_dict, PRESET_PARAMS, SutureParams
+from sim_pkg.stereo import parse_stereo, StereoConfig
+from sim_pkg.trajectories import params_from_dict, SutureParams
 
 MAX_IMAGE_SIDE_PX = 4096
 MAX_RATE_HZ = 1000.0
@@ -36,6 +39,8 @@ class CameraConfig:
     fovy_deg: float = 60.0
     rate_hz: float = 30.0
     effects: CameraEffects = field(default_factory=CameraEffects)
+    # camera.stereo: two rectified eyes instead of the mono camera (None: mono)
+    stereo: StereoConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -91,10 +96,20 @@ class Scenario:
     ecm: EcmConfig = field(default_factory=EcmConfig)
     lighting: LightingConfig = field(default_factory=LightingConfig)
     band_rgb: tuple[float, float, float] = DEFAULT_BAND_RGB
+    # the PSMs in the scene (`arms`; PSM1 always) and the band colour of each one but PSM1
+    # (`instruments`; PSM1's is band_rgb)
+    arms: tuple[str, ...] = DEFAULT_ARMS
+    instrument_bands: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     materials: MaterialsConfig = field(default_factory=MaterialsConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     source: str = '<defaults>'
+
+    def band_rgb_of(self, arm: str) -> tuple[float, float, float]:
+        """Return an arm's band colour (PSM1: band_rgb; another: its instrument's)."""
+        if arm == PSM:
+            return self.band_rgb
+        return dict(self.instrument_bands).get(arm, DEFAULT_BANDS_RGB[arm])
 
     def with_overrides(self, **changes: Any) -> 'Scenario':
         """Return a copy with top-level fields replaced (camera etc. as whole dataclasses)."""
@@ -184,7 +199,7 @@ def _camera_effects(d: dict[str, Any], rate_hz: float, where: str) -> CameraEffe
 
 
 def _camera(raw: Any, where: str) -> CameraConfig:
-    d = mapping(raw, 'camera', where, CAMERA_GEOMETRY_KEYS | CAMERA_EFFECT_KEYS)
+    d = mapping(raw, 'camera', where, CAMERA_GEOMETRY_KEYS | CAMERA_EFFECT_KEYS | {'stereo'})
     base = CameraConfig()
     rate_hz = _number(d.get('rate_hz', base.rate_hz), 'camera.rate_hz', where, 0.0,
                       MAX_RATE_HZ, lo_open=True)
@@ -196,6 +211,8 @@ def _camera(raw: Any, where: str) -> CameraConfig:
                          170.0),
         rate_hz=rate_hz,
         effects=_camera_effects(d, rate_hz, where),
+        # the key's presence turns stereo on (an empty mapping: the default baseline)
+        stereo=parse_stereo(d['stereo'], where) if 'stereo' in d else None,
     )
 
 
@@ -254,21 +271,34 @@ def parse_band_rgb(value: Any, key: str, where: str) -> tuple[float, float, floa
 def _trajectory(raw: Any, where: str) -> TrajectoryConfig:
     d = mapping(raw, 'trajectory', where, {'preset', 'params'})
     preset = d.get('preset', 'suture')
-    if not isinstance(preset, str) or preset not in PRESET_PARAMS:
+    presets = all_preset_params()
+    if not isinstance(preset, str) or preset not in presets:
         raise ScenarioError(f'{where}: trajectory.preset must be one of '
-                            f'{", ".join(PRESET_PARAMS)}, got {preset!r}')
+                            f'{", ".join(presets)}, got {preset!r}')
     params_raw = d.get('params') or {}
     if not isinstance(params_raw, dict):
         raise ScenarioError(f'{where}: trajectory.params must be a mapping')
     try:
-        params = params_from_dict(preset, params_raw, where=f'{where}: ')
+        params = params_from_dict(preset, params_raw, where=f'{where}: ', presets=presets)
     except TrajectoryError as exc:
         raise ScenarioError(str(exc)) from exc
     return TrajectoryConfig(preset, params)
 
 
 TOP_KEYS = {'name', 'description', 'duration_s', 'seed', 'camera', 'ecm', 'lighting',
-            'instrument', 'trajectory', 'materials', 'scene'}
+            'instrument', 'trajectory', 'materials', 'scene', 'arms', 'instruments'}
+
+
+def _check_arms_and_preset(arms: tuple[str, ...], preset: str, where: str) -> None:
+    """Refuse a two-arm preset without both arms, or a second arm with a one-arm preset."""
+    if is_bimanual(preset) and arms != BIMANUAL_ARMS:
+        raise ScenarioError(f'{where}: trajectory.preset {preset} commands '
+                            f'{", ".join(BIMANUAL_ARMS)}: arms must be '
+                            f'[{", ".join(BIMANUAL_ARMS)}], got [{", ".join(arms)}]')
+    if not is_bimanual(preset) and arms != DEFAULT_ARMS:
+        raise ScenarioError(f'{where}: arms [{", ".join(arms)}] need a two-arm '
+                            f'trajectory.preset (bimanual_suture); {preset} commands '
+                            f'{DEFAULT_ARMS[0]} only')
 
 
 def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
@@ -281,6 +311,13 @@ def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
     if not isinstance(description, str):
         raise ScenarioError(f'{where}: description must be a string')
     instrument = mapping(d.get('instrument'), 'instrument', where, {'band_rgb'})
+    band_rgb = parse_band_rgb(instrument.get('band_rgb', list(DEFAULT_BAND_RGB)),
+                              'instrument.band_rgb', where)
+    arms = parse_arms(d.get('arms'), where)
+    bands = parse_instruments(d.get('instruments'), arms,
+                              band_rgb if 'band_rgb' in instrument else None, where)
+    trajectory = _trajectory(d.get('trajectory'), where)
+    _check_arms_and_preset(arms, trajectory.preset, where)
     return Scenario(
         name=name,
         description=description,
@@ -290,9 +327,10 @@ def scenario_from_dict(raw: Any, where: str = '<dict>') -> Scenario:
         camera=_camera(d.get('camera'), where),
         ecm=_ecm(d.get('ecm'), where),
         lighting=_lighting(d.get('lighting'), where),
-        band_rgb=parse_band_rgb(instrument.get('band_rgb', list(DEFAULT_BAND_RGB)),
-                                'instrument.band_rgb', where),
-        trajectory=_trajectory(d.get('trajectory'), where),
+        band_rgb=bands[PSM],
+        arms=arms,
+        instrument_bands=tuple((arm, bands[arm]) for arm in arms if arm != PSM),
+        trajectory=trajectory,
         materials=parse_materials(d.get('materials'), where),
         scene=parse_scene(d.get('scene'), where, SCENE_OBJECT_SLOTS),
         source=where,

@@ -17,10 +17,13 @@ import math
 from pathlib import Path
 import sys
 
-from common_pkg.contract import DEFAULT_BAND_RGB, ECM, PSM
+from common_pkg.contract import (DEFAULT_BAND_RGB, DEFAULT_BAND_RGB_PSM2,
+                                 DEFAULT_STEREO_BASELINE_M, ECM, PSM, PSM2, stereo_camera_site,
+                                 STEREO_EYES, stereo_optical_frame)
 import numpy as np
 from numpy.typing import NDArray
 from sim_pkg import dh
+from sim_pkg.stereo import eye_offset_m
 
 # --- Scene layout (world frame: z up, tissue surface below the instruments) ----------------
 # Working point the camera looks at, and its distance from the camera (m).
@@ -31,6 +34,15 @@ ECM_NOMINAL_Q = (0.0, 0.0, 0.05, 0.0)
 # PSM remote centre of motion and its aim point, in the nominal camera's optical frame (m).
 PSM_RCM_IN_CAMERA_M = np.array([0.0, -0.025, 0.06])
 PSM_AIM_IN_CAMERA_M = np.array([0.0, 0.02, 0.12])
+# The second PSM works from the other side of the field. PSM1's RCM and aim point lie in the
+# camera's vertical plane (optical x = 0), so their mirror about that plane is PSM1 itself;
+# mirrored about the camera's horizontal plane (optical y = 0) instead, PSM2's port lies on
+# the far side of the endoscope's port from PSM1's, as the two instrument ports of a bimanual
+# set-up flank the camera port, and the shafts converge on the work area 74 deg apart
+# (2 atan(0.045 / 0.06)), a triangulated port placement (docs/simulation.md).
+MIRROR_HORIZONTAL_PLANE = np.array([1.0, -1.0, 1.0])
+PSM2_RCM_IN_CAMERA_M = PSM_RCM_IN_CAMERA_M * MIRROR_HORIZONTAL_PLANE
+PSM2_AIM_IN_CAMERA_M = PSM_AIM_IN_CAMERA_M * MIRROR_HORIZONTAL_PLANE
 TISSUE_TOP_Z_M = -0.03
 DEFAULT_FOVY_DEG = 60.0
 
@@ -40,6 +52,7 @@ SHAFT_LENGTH_M = 0.4162  # frame 3 to frame 4 (roll D)
 BAND_CENTRE_FROM_WRIST_M = 0.025  # band centre, measured back along the shaft from frame 4
 BAND_LENGTH_M = 0.02
 BAND_RGBA = (*DEFAULT_BAND_RGB, 1.0)
+BAND_RGBA_PSM2 = (*DEFAULT_BAND_RGB_PSM2, 1.0)
 SHAFT_RGBA = (0.62, 0.63, 0.65, 1.0)
 DARK_RGBA = (0.13, 0.13, 0.14, 1.0)
 JAW_LENGTH_M = 0.012
@@ -49,6 +62,9 @@ JAW_LENGTH_M = 0.012
 # which MuJoCo's default render options leave out, until a scenario shows them.
 BAND_GROUP = 2
 HIDDEN_GROUP = 4
+# The second PSM's geoms are all in HIDDEN_GROUP in the file, so that a one-arm scenario
+# renders exactly what it rendered without them; a scenario with PSM2 among its arms moves
+# them into the shown groups at load (band and shaft into BAND_GROUP).
 
 # --- Scene objects: mocap bodies a scenario may show and move (occluders, distractors) ----
 # Slots per geom type; each is a mocap body with one geom, parked below the tissue and in
@@ -160,11 +176,13 @@ def ecm_base_in_world() -> NDArray[np.float64]:
     return t
 
 
-def psm_base_in_world() -> NDArray[np.float64]:
-    """Return the PSM frame 0 (its RCM) in world, shaft aimed at the work area at q = 0."""
+def psm_base_in_world(arm: str = PSM) -> NDArray[np.float64]:
+    """Return a PSM's frame 0 (its RCM) in world, shaft aimed at the work area at q = 0."""
     cam = nominal_camera_optical_in_world()
-    rcm = (cam @ np.r_[PSM_RCM_IN_CAMERA_M, 1.0])[:3]
-    aim = (cam @ np.r_[PSM_AIM_IN_CAMERA_M, 1.0])[:3]
+    rcm_in_camera, aim_in_camera = ((PSM2_RCM_IN_CAMERA_M, PSM2_AIM_IN_CAMERA_M) if arm == PSM2
+                                    else (PSM_RCM_IN_CAMERA_M, PSM_AIM_IN_CAMERA_M))
+    rcm = (cam @ np.r_[rcm_in_camera, 1.0])[:3]
+    aim = (cam @ np.r_[aim_in_camera, 1.0])[:3]
     z = -(aim - rcm) / np.linalg.norm(aim - rcm)  # at q = 0 the shaft points along -z0
     x = np.cross([0.0, 0.0, 1.0], z)
     x /= np.linalg.norm(x)
@@ -190,9 +208,18 @@ def _joint(name: str, link: LinkSpec, lo: float, hi: float, kind: str) -> str:
             f'armature="{link.armature!r}" damping="{link.damping!r}"/>')
 
 
-def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
-    """Return (body lines, actuator lines) of the PSM chain."""
-    base = psm_base_in_world()
+def _psm_xml(prefix: str, hidden: bool = False) -> tuple[list[str], list[str]]:
+    """
+    Return (body lines, actuator lines) of a PSM chain.
+
+    :param hidden: every geom in HIDDEN_GROUP (the second PSM, shown by the scenarios that
+        have it), its band in PSM2's default colour.
+    """
+    base = psm_base_in_world(prefix)
+    band_group = HIDDEN_GROUP if hidden else BAND_GROUP
+    band_rgba = BAND_RGBA_PSM2 if hidden else BAND_RGBA
+    # the other geoms: group 0 (no attribute) for PSM1, as it always was
+    g = f' group="{HIDDEN_GROUP}"' if hidden else ''
     lines = [f'    <body name="{prefix}_base" {_pose_attrs(base)}>',
              f'      <site name="{prefix}_rcm" size="0.002" rgba="1 1 0 0" group="3"/>']
     actuators = []
@@ -201,18 +228,18 @@ def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
         # roll body (frame 4): the shaft, the coloured band and the wrist clevis
         3: [f'<geom name="{prefix}_shaft" type="cylinder" size="{SHAFT_RADIUS_M!r}" '
             f'fromto="0 0 {-SHAFT_LENGTH_M!r} 0 0 -0.004" rgba="{_fmt(SHAFT_RGBA)}" '
-            f'material="metal" group="{BAND_GROUP}"/>',
+            f'material="metal" group="{band_group}"/>',
             f'<geom name="{prefix}_band" type="cylinder" size="{SHAFT_RADIUS_M + 0.0002!r} '
             f'{BAND_LENGTH_M / 2.0!r}" pos="0 0 {-BAND_CENTRE_FROM_WRIST_M!r}" '
-            f'rgba="{_fmt(BAND_RGBA)}" group="{BAND_GROUP}"/>',
+            f'rgba="{_fmt(band_rgba)}" group="{band_group}"/>',
             f'<geom name="{prefix}_clevis" type="cylinder" size="{SHAFT_RADIUS_M * 0.95!r}" '
-            f'fromto="0 0 -0.004 0 0 0.0015" rgba="{_fmt(DARK_RGBA)}"/>',
+            f'fromto="0 0 -0.004 0 0 0.0015" rgba="{_fmt(DARK_RGBA)}"{g}/>',
             # x axis along the shaft toward the tip: Ry(-90 deg) maps x to z4
             f'<site name="{prefix}_marker" pos="0 0 {-BAND_CENTRE_FROM_WRIST_M!r}" '
             f'quat="{_fmt(mat_to_quat_wxyz(dh.rot_y(-math.pi / 2.0)[:3, :3]))}" '
             f'size="0.002" rgba="1 0 1 0" group="3"/>'],
         4: [f'<geom name="{prefix}_wrist" type="capsule" size="0.0028" '
-            f'fromto="0 0 0 {dh.PSM_JOINTS[5].a!r} 0 0" rgba="{_fmt(DARK_RGBA)}"/>'],
+            f'fromto="0 0 0 {dh.PSM_JOINTS[5].a!r} 0 0" rgba="{_fmt(DARK_RGBA)}"{g}/>'],
     }
     for i, (joint, link) in enumerate(zip(dh.PSM_JOINTS, PSM_LINKS)):
         name = f'{prefix}_{joint.name}'
@@ -233,7 +260,7 @@ def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
         f'{indent}<body name="{prefix}_jaw_fixed" {_pose_attrs(tip)}>',
         f'{indent}  <geom name="{prefix}_jaw_fixed" type="box" '
         f'size="0.0012 0.0008 {JAW_LENGTH_M / 2.0!r}" '
-        f'pos="0 -0.0009 {JAW_LENGTH_M / 2.0!r}" rgba="{_fmt(DARK_RGBA)}"/>',
+        f'pos="0 -0.0009 {JAW_LENGTH_M / 2.0!r}" rgba="{_fmt(DARK_RGBA)}"{g}/>',
         f'{indent}</body>',
         f'{indent}<body name="{prefix}_jaw_link" {_pose_attrs(tip)} gravcomp="1">',
         f'{indent}  {_inertial(PSM_JAW_LINK)}',
@@ -242,7 +269,7 @@ def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
         f'damping="{PSM_JAW_LINK.damping!r}"/>',
         f'{indent}  <geom name="{prefix}_jaw_moving" type="box" '
         f'size="0.0012 0.0008 {JAW_LENGTH_M / 2.0!r}" '
-        f'pos="0 0.0009 {JAW_LENGTH_M / 2.0!r}" rgba="{_fmt(DARK_RGBA)}"/>',
+        f'pos="0 0.0009 {JAW_LENGTH_M / 2.0!r}" rgba="{_fmt(DARK_RGBA)}"{g}/>',
         f'{indent}</body>',
     ]
     actuators.append(_servo(f'{prefix}_jaw_servo', f'{prefix}_jaw', PSM_JAW_LINK.armature,
@@ -253,7 +280,26 @@ def _psm_xml(prefix: str) -> tuple[list[str], list[str]]:
     return lines, actuators
 
 
-def _ecm_xml(prefix: str) -> tuple[list[str], list[str]]:
+def _stereo_eye_xml(tip: NDArray[np.float64], indent: str) -> list[str]:
+    """
+    Return the stereo eyes' optical sites and cameras, parallel to the mono camera.
+
+    Each eye is the mono optical frame moved along its x axis (left -b/2, right +b/2, at the
+    default baseline; a scenario's baseline moves them at load). Sites in group 3 and
+    transparent, so that a mono render draws exactly what it drew without them.
+    """
+    lines = []
+    for eye in STEREO_EYES:
+        optical = tip @ dh.trans(*eye_offset_m(eye, DEFAULT_STEREO_BASELINE_M))
+        lines += [
+            f'{indent}<site name="{stereo_optical_frame(eye)}" {_pose_attrs(optical)} '
+            'size="0.002" rgba="0 1 1 0" group="3"/>',
+            f'{indent}<camera name="{stereo_camera_site(eye)}" '
+            f'{_pose_attrs(optical @ dh.rot_x(math.pi))} fovy="{DEFAULT_FOVY_DEG!r}"/>']
+    return lines
+
+
+def _ecm_xml(prefix: str, stereo_eyes: bool = True) -> tuple[list[str], list[str]]:
     """Return (body lines, actuator lines) of the ECM chain with the camera at its tip."""
     base = ecm_base_in_world()
     lines = [f'    <body name="{prefix}_base" {_pose_attrs(base)}>',
@@ -285,6 +331,8 @@ def _ecm_xml(prefix: str) -> tuple[list[str], list[str]]:
         f'directional="false" castshadow="false" diffuse="0.55 0.55 0.55" '
         f'specular="0.15 0.15 0.15" attenuation="1 0 0" cutoff="70" exponent="2"/>',
     ]
+    if stereo_eyes:
+        lines += _stereo_eye_xml(tip, indent)
     for _ in range(len(dh.ECM_JOINTS) + 1):
         indent = indent[:-2]
         lines.append(f'{indent}</body>')
@@ -313,16 +361,24 @@ def _scene_object_materials() -> list[str]:
             for t in SCENE_OBJECT_TYPES for k in range(SCENE_OBJECT_SLOTS)]
 
 
-def generate_mjcf(scene_objects: bool = True) -> str:
+def generate_mjcf(scene_objects: bool = True, stereo_eyes: bool = True,
+                  second_psm: bool = True) -> str:
     """
     Return the scene model as MJCF text.
 
     :param scene_objects: include the scene-object slots, the side light, the tissue texture
         and the jaw material (all unused unless a scenario turns them on; False gives the
         model without them, which renders the same images).
+    :param stereo_eyes: include the stereo eyes' cameras and optical sites (unused by a mono
+        scenario; False gives the model without them, which renders the same images).
+    :param second_psm: include PSM2 (hidden unless a scenario has it among its arms; False
+        gives the model without it, which renders the same one-arm images). It comes after
+        the ECM, so that PSM1's and the ECM's joints, coordinates and actuators keep their
+        indices.
     """
     psm_lines, psm_act = _psm_xml(PSM)
-    ecm_lines, ecm_act = _ecm_xml(ECM)
+    ecm_lines, ecm_act = _ecm_xml(ECM, stereo_eyes)
+    psm2_lines, psm2_act = _psm_xml(PSM2, hidden=True) if second_psm else ([], [])
     tissue_half = 0.5
     extra_assets, extra_lights, objects = '', '', []
     if scene_objects:
@@ -379,13 +435,14 @@ def generate_mjcf(scene_objects: bool = True) -> str:
 {extra_lights}"""
     tail = """  </worldbody>
   <actuator>
-""" + '\n'.join(psm_act + ecm_act) + """
+""" + '\n'.join(psm_act + ecm_act + psm2_act) + """
   </actuator>
 </mujoco>
 """
     # One static root body holds both arms: Pinocchio's MJCF parser takes a single tree from
     # the worldbody, and this keeps every site of both arms as a Pinocchio frame.
-    root = ['    <body name="robots">'] + ['  ' + line for line in psm_lines + ecm_lines] \
+    root = ['    <body name="robots">'] \
+        + ['  ' + line for line in psm_lines + ecm_lines + psm2_lines] \
         + ['    </body>']
     return head + '\n'.join(root + objects) + '\n' + tail
 

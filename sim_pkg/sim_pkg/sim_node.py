@@ -6,6 +6,9 @@ Every frame (sim time advances exactly one frame period per frame) it publishes,
 /ECM/camera/camera_info and /ECM/camera/image_raw (then, with ``publish_marker_mask``,
 /PSM1/truth/marker_mask), all with the frame's stamp (with
 ``publish_dvrk_topics``, /PSM1/measured_cp and /PSM1/setpoint_js after the ECM's joints).
+A stereo scenario (``camera.stereo``) publishes /ECM/left/camera_info, /ECM/left/image_raw,
+/ECM/right/camera_info and /ECM/right/image_raw instead of the mono camera's two topics, one
+stamp for the pair; the mask is the left eye's.
 Pacing runs on the steady clock, so the node never waits on its own /clock.
 """
 from __future__ import annotations
@@ -15,31 +18,39 @@ from pathlib import Path
 import re
 import sys
 import time
+from typing import NamedTuple
 
 from builtin_interfaces.msg import Time
-from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, ECM_JS_TOPIC,
-                                 IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME,
+from common_pkg.contract import (CAMERA_INFO_TOPIC, CLOCK_TOPIC, COMPRESSED_SUFFIX,
+                                 DIAGNOSTICS_TOPIC, ECM_JS_TOPIC, IMAGE_TOPIC, OPTICAL_FRAME, PSM,
                                  PSM_JAW_JS_TOPIC, PSM_JS_TOPIC, PSM_MEASURED_CP_TOPIC,
-                                 PSM_SETPOINT_JS_TOPIC, TRUTH_MARKER_MASK_TOPIC)
+                                 PSM_SETPOINT_JS_TOPIC, stereo_camera_info_topic, STEREO_EYES,
+                                 stereo_image_topic, stereo_optical_frame)
 from common_pkg.node_kit import (declare_parameters, refuse_parameter_changes, run_node,
                                  warn_unknown_parameters)
 from common_pkg.stamps import ns_to_stamp
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+import numpy as np
+from numpy.typing import NDArray
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from sim_pkg import dh, dvrk_topics
+from sim_pkg.arm_topics import OtherArmTopics
+from sim_pkg.camera_info import camera_info, stereo_camera_infos
 from sim_pkg.compressed_image import encode_jpeg, JPEG_FORMAT
 from sim_pkg.errors import SimError
+from sim_pkg.mask_transport import mask_message, mask_topic_and_type
 from sim_pkg.run_stats import Pacer, RunStats
 from sim_pkg.sim_config import config_from_values, load_config_scenario, PARAMETERS
 from sim_pkg.simulator import ECM_PREFIX, PSM_PREFIX, SimFrame, Simulator
@@ -52,6 +63,15 @@ ECM_DVRK_NAMES = [j.name for j in dh.ECM_JOINTS]
 RELIABLE_DEEP = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
+
+
+class CameraOutput(NamedTuple):
+    """One published camera: the mono camera, or one eye of a stereo pair."""
+
+    frame_id: str
+    pub_info: Publisher
+    pub_image: Publisher
+    info: CameraInfo  # the template, stamped per frame
 
 
 class SimNode(Node):
@@ -78,19 +98,20 @@ class SimNode(Node):
         self.pub_psm = self.create_publisher(JointState, PSM_JS_TOPIC, RELIABLE_DEEP)
         self.pub_jaw = self.create_publisher(JointState, PSM_JAW_JS_TOPIC, RELIABLE_DEEP)
         self.pub_ecm = self.create_publisher(JointState, ECM_JS_TOPIC, RELIABLE_DEEP)
-        self.pub_info = self.create_publisher(CameraInfo, CAMERA_INFO_TOPIC, RELIABLE_DEEP)
-        # compressed: only the JPEG topic, so that no raw image crosses a constrained link
-        image_qos = image_qos_profile(self.config.image_reliable)
-        self.pub_image = (
-            self.create_publisher(CompressedImage, IMAGE_COMPRESSED_TOPIC, image_qos)
-            if self.config.image_transport == 'compressed'
-            else self.create_publisher(Image, IMAGE_TOPIC, image_qos))
-        # the visibility truth: reliable and deep like the other truths the scorer needs
-        self.pub_mask = self.create_publisher(Image, TRUTH_MARKER_MASK_TOPIC, RELIABLE_DEEP) \
+        # the mono camera or the stereo pair's eyes (the reference camera first)
+        self.cameras = self._camera_outputs()
+        self.pub_info, self.pub_image = self.cameras[0].pub_info, self.cameras[0].pub_image
+        # the visibility truth: reliable and deep like the other truths the scorer needs; it
+        # follows a compressed camera (PNG, 2 KB instead of 300 KB: sim_pkg.mask_transport)
+        self._mask_png = self.config.image_transport == 'compressed'
+        self.pub_mask = self.create_publisher(*mask_topic_and_type(self._mask_png),
+                                              RELIABLE_DEEP) \
             if self.config.publish_marker_mask else None
+        # PSM2's joint states and mask when the scenario has it (sim_pkg.arm_topics)
+        self.other_arms = OtherArmTopics(self, self.scenario.arms, PSM, RELIABLE_DEEP,
+                                         self.config.publish_marker_mask, self._mask_png)
         self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._dvrk_pubs = self._dvrk_publishers() if self.config.publish_dvrk_topics else None
-        self._info_template = self._camera_info()
 
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         steady = self._steady
@@ -104,26 +125,62 @@ class SimNode(Node):
         self.diag_timer = self.create_timer(self.config.diagnostics_period_s,
                                             self._on_diagnostics, clock=steady)
         cam = self.scenario.camera
+        stereo = '' if cam.stereo is None else f' stereo ({cam.stereo.baseline_m * 1e3:g} mm)'
         self.get_logger().info(
-            f'scenario {self.scenario.name} ({self.scenario.source}): {cam.width}x{cam.height} '
+            f'scenario {self.scenario.name} ({self.scenario.source}): {cam.width}x{cam.height}'
+            f'{stereo} '
             f'at {self.sim.rate_hz:g} Hz, {self.scenario.duration_s:g} s sim time '
             f'({self.n_frames} frames), seed {self.scenario.seed}, band rgb '
             f'{list(self.scenario.band_rgb)}, real-time factor cap '
             f'{rtf:g}{" (none)" if rtf == 0.0 else ""}')
 
     # --- messages ----------------------------------------------------------------------
-    def _camera_info(self) -> CameraInfo:
-        k = self.sim.K
-        msg = CameraInfo()
-        msg.header.frame_id = OPTICAL_FRAME
-        msg.width, msg.height = self.sim.width, self.sim.height
-        # the published image is distorted by the scenario's lens (zeros: the ideal pinhole)
-        msg.distortion_model = 'plumb_bob'
-        msg.d = [float(c) for c in self.scenario.camera.effects.distortion]
-        msg.k = [float(v) for v in k.reshape(-1)]
-        msg.r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
-        msg.p = [k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0]
-        return msg
+    def _camera_outputs(self) -> list[CameraOutput]:
+        """Create the camera publishers: mono /ECM/camera/*, or /ECM/left/* and /ECM/right/*."""
+        sim, cam = self.sim, self.scenario.camera
+        distortion = cam.effects.distortion
+        if cam.stereo is None:
+            cameras = [(OPTICAL_FRAME, CAMERA_INFO_TOPIC, IMAGE_TOPIC,
+                        camera_info(sim.K, sim.width, sim.height, distortion))]
+        else:
+            infos = stereo_camera_infos(sim.K, sim.width, sim.height, distortion,
+                                        cam.stereo.baseline_m)
+            cameras = [(stereo_optical_frame(eye), stereo_camera_info_topic(eye),
+                        stereo_image_topic(eye), infos[eye]) for eye in STEREO_EYES]
+        image_qos = image_qos_profile(self.config.image_reliable)
+        out = []
+        for frame_id, info_topic, image_topic, info in cameras:
+            pub_info = self.create_publisher(CameraInfo, info_topic, RELIABLE_DEEP)
+            # compressed: only the JPEG topic, so that no raw image crosses a constrained link
+            pub_image = (
+                self.create_publisher(CompressedImage, image_topic + COMPRESSED_SUFFIX,
+                                      image_qos)
+                if self.config.image_transport == 'compressed'
+                else self.create_publisher(Image, image_topic, image_qos))
+            out.append(CameraOutput(frame_id, pub_info, pub_image, info))
+        return out
+
+    def _publish_image(self, camera: CameraOutput, stamp: Time,
+                       rgb: NDArray[np.uint8]) -> Image:
+        """Publish a camera's info and image with the frame's stamp; return the image's message."""
+        info = camera.info
+        info.header.stamp = stamp
+        camera.pub_info.publish(info)
+        img = Image()
+        img.header.stamp = stamp
+        img.header.frame_id = camera.frame_id
+        img.height, img.width = rgb.shape[0], rgb.shape[1]
+        img.encoding = 'rgb8'
+        img.is_bigendian = 0
+        img.step = 3 * img.width
+        if self.config.image_transport == 'compressed':
+            camera.pub_image.publish(CompressedImage(
+                header=img.header, format=JPEG_FORMAT,
+                data=encode_jpeg(rgb, self.config.jpeg_quality)))
+        else:
+            img.data = rgb.tobytes()
+            camera.pub_image.publish(img)
+        return img
 
     @staticmethod
     def _joint_state(stamp: Time, frame: SimFrame, prefix: str, names: list[str]) -> JointState:
@@ -150,47 +207,33 @@ class SimNode(Node):
         self.pub_psm.publish(self._joint_state(stamp, frame, PSM_PREFIX, PSM_DVRK_NAMES))
         self.pub_jaw.publish(self._joint_state(stamp, frame, PSM_PREFIX, ['jaw']))
         self.pub_ecm.publish(self._joint_state(stamp, frame, ECM_PREFIX, ECM_DVRK_NAMES))
+        self.other_arms.publish_joints(stamp, frame, self._joint_state, PSM_DVRK_NAMES)
         if self._dvrk_pubs is not None:
             self._publish_dvrk(stamp, frame)
         if frame.dropped:  # the camera lost this frame: neither image nor its camera info
             self.get_logger().debug(f'frame {frame.index} dropped by the camera')
             return
-        info = self._info_template
-        info.header.stamp = stamp
-        self.pub_info.publish(info)
-        img = Image()
-        img.header.stamp = stamp
-        img.header.frame_id = OPTICAL_FRAME
-        img.height, img.width = frame.rgb.shape[0], frame.rgb.shape[1]
-        img.encoding = 'rgb8'
-        img.is_bigendian = 0
-        img.step = 3 * img.width
-        if self.config.image_transport == 'compressed':
-            self.pub_image.publish(CompressedImage(
-                header=img.header, format=JPEG_FORMAT,
-                data=encode_jpeg(frame.rgb, self.config.jpeg_quality)))
-        else:
-            img.data = frame.rgb.tobytes()
-            self.pub_image.publish(img)
+        # a stereo pair: both eyes with the one stamp of the frame, the left eye first
+        images = (frame.rgb,) if frame.rgb_right is None else (frame.rgb, frame.rgb_right)
+        sent = [self._publish_image(camera, stamp, rgb)
+                for camera, rgb in zip(self.cameras, images)]
         if self.pub_mask is not None and frame.marker_mask is not None:
-            mask = Image()
-            mask.header = img.header  # the image's stamp and optical frame
-            mask.height, mask.width = frame.marker_mask.shape
-            mask.encoding = 'mono8'
-            mask.is_bigendian = 0
-            mask.step = mask.width
-            mask.data = frame.marker_mask.tobytes()
-            self.pub_mask.publish(mask)
+            # the (left) image's stamp and optical frame
+            self.pub_mask.publish(mask_message(frame.marker_mask, sent[0].header,
+                                               self._mask_png))
+        self.other_arms.publish_masks(frame, sent[0].header)
 
     # --- timers ------------------------------------------------------------------------
     def _on_start(self) -> None:
         wants = []
         if self.config.min_readers > 0:
             wants += [(p, self.config.min_readers) for p in (
-                self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm, self.pub_info)]
+                self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm,
+                *(c.pub_info for c in self.cameras), *self.other_arms.reliable())]
         if self.config.min_stream_readers > 0:
             wants += [(p, self.config.min_stream_readers) for p in (
-                self.pub_image, self.pub_info, self.pub_psm, self.pub_ecm)]
+                *(q for c in self.cameras for q in (c.pub_image, c.pub_info)),
+                self.pub_psm, self.pub_ecm, *self.other_arms.streams())]
         if wants:
             if self._wait_since is None:
                 self._wait_since = time.monotonic()
@@ -223,7 +266,8 @@ class SimNode(Node):
         waited = time.monotonic() - self._done_at
         if waited < self.config.linger_s:
             return
-        reliable = (self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm, self.pub_info) \
+        reliable = (self.pub_clock, self.pub_psm, self.pub_jaw, self.pub_ecm,
+                    *(c.pub_info for c in self.cameras), *self.other_arms.reliable()) \
             + ((self.pub_mask,) if self.pub_mask is not None else ())
         pending = [p.topic_name for p in reliable
                    if not p.wait_for_all_acked(Duration(seconds=0))]
@@ -301,11 +345,18 @@ class SimNode(Node):
 _SEGMENT_RE = re.compile(r'<segment_size>\s*(\d+)\s*</segment_size>')
 
 
+# Reliable images kept for resending: 1 s at 30 Hz. A reliable KEEP_LAST writer forgets the
+# oldest image once this many newer ones are written, acknowledged or not; with the sensor-data
+# depth (5, 167 ms) a reader starved of CPU or waiting for a lost fragment lost whole images
+# (83 of 300 at the recorder with 1 % loss on 2 loaded cores). At most 27 MB of 640x480 rgb8.
+RELIABLE_IMAGE_DEPTH = 30
+
+
 def image_qos_profile(reliable: bool) -> QoSProfile:
-    """Return the camera images' QoS: sensor-data, or the same reliable (for lossy links)."""
+    """Return the camera images' QoS: sensor-data, or reliable and 1 s deep (lossy links)."""
     if not reliable:
         return qos_profile_sensor_data
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_profile_sensor_data.depth,
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RELIABLE_IMAGE_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE)
 
 

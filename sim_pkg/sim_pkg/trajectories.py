@@ -130,16 +130,20 @@ PRESET_PARAMS: dict[str, type] = {
 }
 
 
-def params_from_dict(preset: str, values: dict[str, Any], where: str = '') -> Any:
+def params_from_dict(preset: str, values: dict[str, Any], where: str = '',
+                     presets: dict[str, type] | None = None) -> Any:
     """
     Return the typed parameters of a preset from a mapping; unknown keys or types raise.
 
     :param where: text naming the source (file) for error messages.
+    :param presets: the parameter classes by preset name (default: ``PRESET_PARAMS``, the
+        one-arm presets; the scenario loader adds the two-arm ones of ``sim_pkg.bimanual``).
     """
-    if preset not in PRESET_PARAMS:
+    presets = PRESET_PARAMS if presets is None else presets
+    if preset not in presets:
         raise TrajectoryError(f'{where}unknown trajectory preset {preset!r} (known: '
-                              f'{", ".join(PRESET_PARAMS)})')
-    cls = PRESET_PARAMS[preset]
+                              f'{", ".join(presets)})')
+    cls = presets[preset]
     known = {f.name: f for f in fields(cls)}
     out = {}
     for key, value in values.items():

@@ -47,7 +47,8 @@ def _random_state(rng, model, data):
 def test_joint_names_and_limits_follow_the_contract(mj):
     model, _ = mj
     names = [model.joint(i).name for i in range(model.njnt)]
-    assert names == PSM_NAMES + ['PSM1_jaw'] + ECM_NAMES
+    # PSM2 after the ECM (test_sim_bimanual_model.py), so that PSM1 and the ECM keep theirs
+    assert names[:len(PSM_NAMES) + 1 + len(ECM_NAMES)] == PSM_NAMES + ['PSM1_jaw'] + ECM_NAMES
     for joint, name in zip(dh.PSM_JOINTS + dh.ECM_JOINTS, PSM_NAMES + ECM_NAMES):
         assert np.allclose(model.joint(name).range, [joint.q_min, joint.q_max])
     assert np.allclose(model.joint('PSM1_jaw').range, dh.PSM_JAW_LIMITS)

@@ -2,10 +2,10 @@
 from pathlib import Path
 
 import pytest
+from sim_pkg.bimanual import all_preset_params
 from sim_pkg.errors import ScenarioError
 from sim_pkg.model_files import scenario_names, scenario_path
 from sim_pkg.scenario import load_scenario, scenario_from_dict
-from sim_pkg.trajectories import PRESET_PARAMS
 import yaml
 
 
@@ -17,7 +17,7 @@ def test_built_in_scenarios_load_and_cover_every_preset():
         sc = load_scenario(name)
         assert sc.name == name
         presets.add(sc.trajectory.preset)
-    assert presets == set(PRESET_PARAMS)
+    assert presets == set(all_preset_params())
 
 
 def test_default_scenario_values():

@@ -4,9 +4,11 @@ The nodes of the pipeline, as data: one table read by run_pipeline and the launc
 Both `launch_scripts/run_pipeline` (through `validation_pkg.pipeline.supervisor`) and
 `share/validation_pkg/launch/pipeline.launch.py` build their processes from `pipeline_nodes()`,
 so they start the same executables with the same parameter files and the same overrides:
-the tracker's HSV range derived from the scenario's band colour (`tracker_overrides_for_band`),
-then the user's tracker settings (`TrackerSettings`: method, params file, single overrides),
-all checked against tracker_pkg's ParamSpec table before any process starts.
+the tracker's HSV range derived from the scenario's band colour (`tracker_overrides_for_band`)
+and, for a stereo scenario (``camera.stereo``), the tracker's stereo mode and the kinematics
+node's left-eye frame and baseline (`kinematics_overrides_for`), then the user's tracker
+settings (`TrackerSettings`: method, params file, single overrides), all checked against
+tracker_pkg's ParamSpec table before any process starts.
 """
 from __future__ import annotations
 
@@ -15,16 +17,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO
+from common_pkg.contract import DEFAULT_BAND_RGB, DEFAULT_SCENARIO, LEFT_OPTICAL_FRAME
 from common_pkg.errors import ParameterError, YamlInputError
 from common_pkg.params import check_values
 from common_pkg.yaml_io import loads_yaml
 from sim_pkg.errors import SimError
-from sim_pkg.scenario import load_scenario
+from sim_pkg.scenario import load_scenario, Scenario
+from sim_pkg.stereo import StereoConfig
 from tracker_pkg.errors import TrackerError
 from tracker_pkg.node_config import (load_params_file, node_config_from_values, PARAMETERS,
                                      PARAMETERS_BY_NAME)
 from validation_pkg.errors import PipelineError
+from validation_pkg.pipeline.arms import (BAND_KEYS, other_arm_kinematics,
+                                          tracker_overrides_for_arms)
 
 # Half-width of the hue window the pipeline gives the tracker for another band colour
 # (OpenCV hue units, 0..179). The rendered band's hue is its colour's hue to +-1 whatever the
@@ -39,6 +44,9 @@ BAND_S_MIN_FRACTION = 0.6
 # the default light renders at 0.39 of it (80 of 204); 0.2 keeps it, the shipped green value
 # floor of 40 for a value of 0.8.
 BAND_V_MIN_FRACTION = 0.2
+# tracker_node's stereo mode (both eyes in, paired by stamp, triangulated, poses in the left
+# eye's optical frame), which a stereo scenario implies
+TRACKER_STEREO_MODE = {'camera_mode': 'stereo'}
 
 
 @dataclass(frozen=True)
@@ -112,6 +120,8 @@ def pipeline_nodes(scenario: str = DEFAULT_SCENARIO, duration_s: float = 0.0,
     if real_time_factor is not None:
         sim_overrides['real_time_factor'] = float(real_time_factor)
     sim_time = {'use_sim_time': True}
+    # the truth in the frame the tracker reports in: the left eye's in stereo
+    kinematics_overrides = {**sim_time, **kinematics_overrides_for(scenario_stereo(scenario))}
     return [
         # The recorder keeps the wall clock, as `ros2 bag record` does by default: log times
         # are receive times, so their differences are real latencies.
@@ -119,7 +129,12 @@ def pipeline_nodes(scenario: str = DEFAULT_SCENARIO, duration_s: float = 0.0,
                  (params_file('validation_pkg', 'recorder_node'),),
                  {'output': str(bag_dir)}, stop_last=True),
         NodeSpec('kinematics_node', 'validation_pkg', 'kinematics_node',
-                 (params_file('validation_pkg', 'kinematics_node'),), dict(sim_time)),
+                 (params_file('validation_pkg', 'kinematics_node'),), kinematics_overrides),
+        # one more per further arm (PSM2: psm_prefix PSM2; pipeline/arms.py)
+        *(NodeSpec(name, 'validation_pkg', 'kinematics_node',
+                   (params_file('validation_pkg', 'kinematics_node'),),
+                   {**kinematics_overrides, **arm_overrides})
+          for name, arm_overrides in other_arm_kinematics(scenario_file(scenario))),
         NodeSpec('tracker_node', 'tracker_pkg', 'tracker_node',
                  (params_file('tracker_pkg', 'tracker_node'),),
                  {**sim_time, **tracker_overrides}),
@@ -155,16 +170,59 @@ def tracker_overrides_for_band(band_rgb: Sequence[float]) -> dict[str, object]:
             'band_v_max': 255}
 
 
+def scenario_stereo(scenario: str) -> StereoConfig | None:
+    """
+    Return a scenario's stereo pair (``camera.stereo``), None for a mono camera.
+
+    :raises PipelineError: naming the scenario, when it cannot be read.
+    """
+    try:
+        return load_scenario(scenario).camera.stereo
+    except SimError as err:
+        raise PipelineError(f'scenario {scenario!r}: {err}') from None
+
+
+def kinematics_overrides_for(stereo: StereoConfig | None) -> dict[str, object]:
+    """
+    Return the kinematics node's parameters for a camera: none for mono.
+
+    In stereo the truth is published in the left eye's optical frame (where the tracker
+    reports) with the eyes placed at the scenario's baseline, as the simulator places them.
+    """
+    if stereo is None:
+        return {}
+    return {'camera_frame': LEFT_OPTICAL_FRAME, 'stereo_baseline_m': float(stereo.baseline_m)}
+
+
+def scenario_file(scenario: str) -> Scenario:
+    """
+    Return a scenario, loaded.
+
+    :raises PipelineError: naming the scenario, when it cannot be read.
+    """
+    try:
+        return load_scenario(scenario)
+    except SimError as err:
+        raise PipelineError(f'scenario {scenario!r}: {err}') from None
+
+
 def scenario_tracker_overrides(scenario: str) -> dict[str, object]:
     """
-    Return the tracker parameters a scenario implies (its band colour's HSV range).
+    Return the tracker parameters a scenario implies: its band's HSV range, stereo mode.
 
     :raises PipelineError: naming the scenario, when it cannot be read or its band is grey.
     """
     try:
-        return tracker_overrides_for_band(load_scenario(scenario).band_rgb)
+        loaded = load_scenario(scenario)
+        overrides = tracker_overrides_for_band(loaded.band_rgb)
     except (SimError, ValueError) as err:
         raise PipelineError(f'scenario {scenario!r}: {err}') from None
+    if loaded.camera.stereo is not None:
+        overrides.update(TRACKER_STEREO_MODE)
+    # two instruments: the list, and PSM2's band window when it is not the default blue
+    green = {name: PARAMETERS_BY_NAME[name].default for name in BAND_KEYS}
+    overrides.update(tracker_overrides_for_arms(loaded, tracker_overrides_for_band, green))
+    return overrides
 
 
 def parse_tracker_param(text: str) -> tuple[str, Any]:
