@@ -21,12 +21,13 @@ pytestmark = [pytest.mark.slow, pytest.mark.ros]
 REQUIRED_FIGURES = [
     'tracker_median_ms', 'tracker_p95_ms', 'tracker_floor_median_ms',
     'retrack_fps', 'retrack_floor_fps',
+    'tracker_stereo_pair_median_ms', 'tracker_stereo_mono_median_ms',
     'live_30hz_tracker_latency_median_ms', 'live_30hz_tracker_latency_p95_ms',
     'live_30hz_relay_latency_median_ms', 'live_30hz_relay_latency_p95_ms',
     'pipeline_30hz_published', 'pipeline_30hz_tracked', 'pipeline_30hz_images_recorded',
     'pipeline_flat_out_published', 'pipeline_flat_out_tracked',
     'pipeline_flat_out_images_recorded',
-    'sim_render_publish_fps', 'sim_render_only_fps',
+    'sim_render_publish_fps', 'sim_render_only_fps', 'sim_stereo_pairs_per_s',
     'recorder_MBps', 'recorder_cpu_share', 'recorder_lost_total', 'recorder_floor_MBps',
     'score_GBps', 'score_s_per_10k_frames', 'score_floor_GBps',
 ]

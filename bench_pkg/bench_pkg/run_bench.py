@@ -38,6 +38,7 @@ from bench_pkg import bag, live_graph, network, recorder, score, sim, tracker
 from bench_pkg.report import bench_main, BenchError, require, text_table, write_json
 from common_pkg.contract import (CAMERA_INFO_TOPIC, DIAGNOSTICS_TOPIC, IMAGE_TOPIC,
                                  TRACKER_POSE_TOPIC, TRUTH_MARKER_POSE_TOPIC)
+from common_pkg.output_files import check_output
 from diagnostic_msgs.msg import DiagnosticArray
 import mujoco
 from rclpy.serialization import deserialize_message
@@ -206,6 +207,9 @@ def section_sim(sizes: Sizes, workdir: Path, domain_id: int) -> dict[str, Any]:
     out['node_render_publish'] = sim.bench_node(sizes.sim_frames, 640, 480, None)
     print('  sim: node render + publish, live reader ...', file=sys.stderr, flush=True)
     out['node_render_publish_live_reader'] = sim.bench_node(sizes.sim_frames, 640, 480, 'live')
+    print('  sim: stereo node render + publish, live reader ...', file=sys.stderr, flush=True)
+    out['stereo_node_render_publish_live_reader'] = sim.bench_node(
+        sizes.sim_frames, 640, 480, 'live', scenario=sim.STEREO_SCENARIO)
     return out
 
 
@@ -267,6 +271,9 @@ def extract_figures(s: dict[str, Any]) -> dict[str, float]:
         'tracker_cold_median_ms': _get(t, 'per_frame', 'fast_cold', 'median_ms'),
         'tracker_paper_median_ms': _get(t, 'per_frame', 'paper', 'median_ms'),
         'retrack_fps': _get(t, 'retrack', 'retrack_fps_whole_process'),
+        # the stereo tracker per pair and the mono tracker per frame, timed frame by frame
+        'tracker_stereo_pair_median_ms': _get(t, 'stereo', 'stereo_per_pair', 'median_ms'),
+        'tracker_stereo_mono_median_ms': _get(t, 'stereo', 'mono_per_frame', 'median_ms'),
         'retrack_floor_fps': _get(t, 'retrack', 'read_only_fps_whole_process'),
     }
     for label in ('30hz', 'flat_out'):
@@ -285,6 +292,8 @@ def extract_figures(s: dict[str, Any]) -> dict[str, float]:
     f.update({
         'sim_render_publish_fps': _get(sim, 'node_render_publish_live_reader', 'fps'),
         'sim_render_publish_no_reader_fps': _get(sim, 'node_render_publish', 'fps'),
+        # pairs per second: both eyes and the left eye's mask rendered, both images published
+        'sim_stereo_pairs_per_s': _get(sim, 'stereo_node_render_publish_live_reader', 'fps'),
         'sim_render_only_fps': _get(sim, 'render_only', 'fps'),
         'recorder_MBps': _get(rec, 'recorder_MBps'),
         'recorder_cpu_share': _get(rec, 'recorder_cpu_share'),
@@ -345,6 +354,12 @@ def build_rows(f: dict[str, float]) -> list[Row]:
             f'{_n(f["tracker_floor_p95_ms"], ".3f")}',
             _ratio(f['tracker_median_ms'], f['tracker_floor_median_ms']),
             _met(f['tracker_median_ms'] <= 1.5, f['tracker_median_ms'])),
+        Row('stereo tracker per pair (median ms; x the mono tracker per frame)',
+            _n(f['tracker_stereo_pair_median_ms'], '.3f'), '<= 2x mono',
+            f'mono per frame {_n(f["tracker_stereo_mono_median_ms"], ".3f")}',
+            _ratio(f['tracker_stereo_pair_median_ms'], f['tracker_stereo_mono_median_ms']),
+            _met(f['tracker_stereo_pair_median_ms'] <= 2.0 * f['tracker_stereo_mono_median_ms'],
+                 f['tracker_stereo_pair_median_ms'], f['tracker_stereo_mono_median_ms'])),
         Row('retrack_bag, whole process (frames/s)', _n(f['retrack_fps'], '.0f'), '>= 300',
             f'read images only {_n(f["retrack_floor_fps"], ".0f")}',
             _ratio(f['retrack_fps'], f['retrack_floor_fps']),
@@ -394,6 +409,11 @@ def build_rows(f: dict[str, float]) -> list[Row]:
             f'{_n(f["sim_render_publish_no_reader_fps"], ".1f")}',
             _ratio(f['sim_render_publish_fps'], f['sim_render_only_fps']),
             _met(f['sim_render_publish_fps'] >= 20, f['sim_render_publish_fps'])),
+        Row('sim_node stereo render + publish, live reader (pairs/s)',
+            _n(f['sim_stereo_pairs_per_s'], '.1f'), '>= 30 (software GL)',
+            f'mono {_n(f["sim_render_publish_fps"], ".1f")} frames/s',
+            _ratio(f['sim_stereo_pairs_per_s'], f['sim_render_publish_fps']),
+            _met(f['sim_stereo_pairs_per_s'] >= 30, f['sim_stereo_pairs_per_s'])),
         Row('recorder at 30 Hz with images (MB/s, CPU share, lost)',
             f'{_n(f["recorder_MBps"], ".1f")} MB/s, {_n(100 * f["recorder_cpu_share"], ".0f")}'
             f' %, lost {_n(f["recorder_lost_total"], ".0f")}', 'zero loss',
@@ -557,7 +577,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--quick', action='store_true',
                    help='small sizes: a smoke test of every figure (under ~2 minutes)')
     p.add_argument('--out', type=Path, default=DEFAULT_OUT, metavar='FILE',
-                   help=f'JSON output (default: {DEFAULT_OUT})')
+                   help=f'JSON output, a new file (default: {DEFAULT_OUT})')
+    p.add_argument('--force', action='store_true', help='replace an existing --out FILE')
     p.add_argument('--only', default='', metavar='A,B',
                    help=f'run only these sections (of {",".join(SECTIONS)})')
     p.add_argument('--domain-id', type=int, default=None,
@@ -591,6 +612,7 @@ def _run(args: argparse.Namespace) -> int:
     sections = [s for s in args.only.split(',') if s] or list(SECTIONS)
     unknown = [s for s in sections if s not in SECTIONS]
     require(not unknown, f'unknown section(s) {",".join(unknown)}; known: {",".join(SECTIONS)}')
+    check_output(args.out, force=args.force)   # before minutes of benchmarks, not after
     return run_all(args.quick, args.out, sections, domain_id)
 
 

@@ -6,13 +6,16 @@ default quality (offsamples 4, shadowsize 4096, shadows on: the naive baseline),
 render alone (with and without shadows), physics plus render, and sim_node's full frame
 (physics, render, build and publish every topic) run as fast as it can in-process,
 optionally with a live reader process or a stalled one (a reader that never takes its
-messages). Performance is reported, never asserted.
+messages), and the same for a stereo pair (``suture_stereo``: two eyes and the left eye's
+visibility mask rendered per frame, both images published; a frame is a pair). Performance is
+reported, never asserted.
 
 Run: ``bench_sim [--frames N] [--quick] [--json FILE]``.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -20,6 +23,7 @@ import time
 from typing import Any
 
 from bench_pkg.report import add_json_option, bench_main, report, require, text_table
+from common_pkg import contract
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -28,20 +32,23 @@ from sim_pkg.sim_node import SimNode
 from sim_pkg.simulator import Simulator
 
 READER_SCRIPT = r"""
-import sys, time, rclpy
+import json, sys, time, rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState, CameraInfo
 stalled = sys.argv[1] == 'stalled'
+topics = json.loads(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('bench_reader')
 rel = QoSProfile(depth=1 if stalled else 100, reliability=ReliabilityPolicy.RELIABLE)
 n = [0]
 def cb(msg):
     n[0] += 1
-node.create_subscription(Image, '/ECM/camera/image_raw', cb, qos_profile_sensor_data)
-for topic in ('/PSM1/measured_js', '/PSM1/jaw/measured_js', '/ECM/measured_js'):
+for topic in topics['images']:
+    node.create_subscription(Image, topic, cb, qos_profile_sensor_data)
+for topic in topics['joints']:
     node.create_subscription(JointState, topic, cb, rel)
-node.create_subscription(CameraInfo, '/ECM/camera/camera_info', cb, rel)
+for topic in topics['infos']:
+    node.create_subscription(CameraInfo, topic, cb, rel)
 print('ready', flush=True)
 try:
     if stalled:
@@ -64,11 +71,26 @@ def _rss_mb() -> float:
     return float('nan')
 
 
-def scenario_at_size(width: int, height: int) -> Scenario:
-    """Return the default scenario with its camera at `width` x `height`."""
-    sc = load_scenario('suture')
+STEREO_SCENARIO = 'suture_stereo'
+JOINT_TOPICS = (contract.PSM_JS_TOPIC, contract.PSM_JAW_JS_TOPIC, contract.ECM_JS_TOPIC)
+
+
+def reader_topics(stereo: bool) -> dict[str, list[str]]:
+    """Return what the reader process subscribes to: the camera's (or both eyes') and joints."""
+    eyes = contract.STEREO_EYES
+    return {'images': ([contract.stereo_image_topic(e) for e in eyes] if stereo
+                       else [contract.IMAGE_TOPIC]),
+            'infos': ([contract.stereo_camera_info_topic(e) for e in eyes] if stereo
+                      else [contract.CAMERA_INFO_TOPIC]),
+            'joints': list(JOINT_TOPICS)}
+
+
+def scenario_at_size(width: int, height: int, name: str = 'suture') -> Scenario:
+    """Return a scenario (the default one) with its camera at `width` x `height`."""
+    sc = load_scenario(name)
     cam = sc.camera
-    return sc.with_overrides(camera=CameraConfig(width, height, cam.fovy_deg, cam.rate_hz))
+    return sc.with_overrides(camera=CameraConfig(width, height, cam.fovy_deg, cam.rate_hz,
+                                                 stereo=cam.stereo))
 
 
 def bench_render(scenario: Scenario, frames: int, naive: bool) -> dict[str, float]:
@@ -92,9 +114,10 @@ def bench_render(scenario: Scenario, frames: int, naive: bool) -> dict[str, floa
     return {'fps': frames / wall, 'ms_per_frame': 1e3 * wall / frames}
 
 
-def bench_step_render(scenario: Scenario, frames: int) -> dict[str, float]:
-    """Return physics + render figures (Simulator.step)."""
-    with Simulator(scenario) as sim:
+def bench_step_render(scenario: Scenario, frames: int,
+                      marker_mask: bool = False) -> dict[str, float]:
+    """Return physics + render figures (Simulator.step; stereo: both eyes per step)."""
+    with Simulator(scenario, marker_mask=marker_mask) as sim:
         sim.step()
         start = time.perf_counter()
         for _ in range(frames):
@@ -104,17 +127,25 @@ def bench_step_render(scenario: Scenario, frames: int) -> dict[str, float]:
 
 
 def bench_node(frames: int, width: int, height: int, reader: str | None,
-               real_time_factor: float = 0.0) -> dict[str, float]:
-    """Return sim_node's frames per second (real_time_factor 0: as fast as it can)."""
+               real_time_factor: float = 0.0, scenario: str = 'suture') -> dict[str, float]:
+    """
+    Return sim_node's frames per second (real_time_factor 0: as fast as it can).
+
+    :param scenario: a stereo one (``suture_stereo``) renders and publishes a pair per frame,
+        and its reader takes both eyes.
+    """
     proc = None
     if reader is not None:
-        proc = subprocess.Popen([sys.executable, '-c', READER_SCRIPT, reader],
+        stereo = load_scenario(scenario).camera.stereo is not None
+        proc = subprocess.Popen([sys.executable, '-c', READER_SCRIPT, reader,
+                                 json.dumps(reader_topics(stereo))],
                                 stdout=subprocess.PIPE, env=os.environ.copy())
         proc.stdout.readline()  # 'ready'
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     rate = 30.0
-    overrides = [Parameter('duration_s', value=frames / rate), Parameter('width', value=width),
+    overrides = [Parameter('scenario', value=scenario),
+                 Parameter('duration_s', value=frames / rate), Parameter('width', value=width),
                  Parameter('height', value=height),
                  Parameter('real_time_factor', value=float(real_time_factor)),
                  Parameter('start_delay_s', value=1.0 if reader else 0.0),
@@ -165,12 +196,18 @@ def run_benchmark(frames: int = 150, width: int = 640, height: int = 480,
             frames, naive=False)),
         ('step_and_render', lambda: bench_step_render(sc, frames)),
         ('node_render_publish', lambda: bench_node(frames, width, height, None)),
+        # a frame is a pair: both eyes, the left eye's mask, as sim_node renders them
+        ('stereo_step_and_render', lambda: bench_step_render(
+            scenario_at_size(width, height, STEREO_SCENARIO), frames, marker_mask=True)),
     ]
     if readers:
         steps += [('node_render_publish_live_reader',
                    lambda: bench_node(frames, width, height, 'live')),
                   ('node_render_publish_stalled_reader',
-                   lambda: bench_node(frames, width, height, 'stalled'))]
+                   lambda: bench_node(frames, width, height, 'stalled')),
+                  ('stereo_node_render_publish_live_reader',
+                   lambda: bench_node(frames, width, height, 'live',
+                                      scenario=STEREO_SCENARIO))]
     for name, fn in steps:
         print(f'  running {name} ...', file=sys.stderr, flush=True)
         results[name] = fn()
@@ -190,7 +227,7 @@ def format_table(res: dict[str, Any]) -> str:
                     f'{value["rss_mb_start"]:.0f} MB, at the end {value["rss_mb_end"]:.0f} MB)')
         rows.append((key, f'{value["fps"]:.1f}', f'{1e3 / value["fps"]:.2f}', note))
     head = (f'sim benchmark, {res["width"]}x{res["height"]}, {res["frames"]} frames, '
-            f'MUJOCO_GL={res["mujoco_gl"]}')
+            f'MUJOCO_GL={res["mujoco_gl"]} (stereo_*: a frame is a pair of images)')
     table = text_table(rows, ('figure', 'frames/s', 'ms/frame', ''), right={1, 2})
     return head + '\n' + table
 
@@ -209,7 +246,27 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--stalled-only', action='store_true',
                         help='only the stalled-reader run (use with many --frames to watch '
                         'memory over a long run)')
+    parser.add_argument('--stereo-only', action='store_true',
+                        help='only the stereo figures (pairs per second, a frame is a pair) '
+                        'beside the mono node with a live reader')
     return parser
+
+
+def run_stereo_benchmark(frames: int, width: int, height: int) -> dict[str, Any]:
+    """Return the stereo figures and the mono node's with a live reader (for the ratio)."""
+    results: dict[str, Any] = {'width': width, 'height': height, 'frames': frames,
+                               'mujoco_gl': os.environ.get('MUJOCO_GL', '')}
+    steps = [
+        ('node_render_publish_live_reader', lambda: bench_node(frames, width, height, 'live')),
+        ('stereo_step_and_render', lambda: bench_step_render(
+            scenario_at_size(width, height, STEREO_SCENARIO), frames, marker_mask=True)),
+        ('stereo_node_render_publish_live_reader',
+         lambda: bench_node(frames, width, height, 'live', scenario=STEREO_SCENARIO)),
+    ]
+    for name, fn in steps:
+        print(f'  running {name} ...', file=sys.stderr, flush=True)
+        results[name] = fn()
+    return results
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -221,6 +278,8 @@ def _run(args: argparse.Namespace) -> int:
                'mujoco_gl': os.environ.get('MUJOCO_GL', ''),
                'node_render_publish_stalled_reader':
                    bench_node(frames, args.width, args.height, 'stalled', args.real_time_factor)}
+    elif args.stereo_only:
+        res = run_stereo_benchmark(frames, args.width, args.height)
     else:
         res = run_benchmark(frames, args.width, args.height, readers=not args.quick)
     return report(format_table(res), res, args.json)

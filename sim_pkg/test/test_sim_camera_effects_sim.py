@@ -232,15 +232,15 @@ def test_node_publishes_d_and_counts_dropped_frames():
             Parameter('scenario', value='robust_distortion'), Parameter('width', value=160),
             Parameter('height', value=120)])
         try:
-            assert node._info_template.distortion_model == 'plumb_bob'
-            assert list(node._info_template.d) == [-0.35, 0.12, 0.001, -0.001, 0.0]
+            assert node.cameras[0].info.distortion_model == 'plumb_bob'
+            assert list(node.cameras[0].info.d) == [-0.35, 0.12, 0.001, -0.001, 0.0]
         finally:
             node.destroy_node()
         node = SimNode(context=ctx, parameter_overrides=[
             Parameter('scenario', value='robust_dropped_frames'), Parameter('width', value=160),
             Parameter('height', value=120)])
         try:
-            assert list(node._info_template.d) == [0.0] * 5
+            assert list(node.cameras[0].info.d) == [0.0] * 5
             for key, pub in (('image', node.pub_image), ('info', node.pub_info),
                              ('psm', node.pub_psm), ('diag', node.pub_diag)):
                 pub.publish = published[key].append

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import threading
 import time
-from typing import Iterable
+from typing import Iterable, Mapping
 
 from common_pkg import contract
 from common_pkg.stamps import ns_to_s, stamp_to_ns
@@ -39,6 +39,18 @@ READY_SUBSCRIBERS = {
     TRUTH_POSE: 1,                    # recorder
 }
 READY_PUBLISHERS = {TRACKER_POSE: 1, TRUTH_POSE: 1}
+# A stereo scenario's tracker subscribes to both eyes instead of the mono camera.
+MONO_CAMERA_TOPICS = (contract.IMAGE_TOPIC, contract.CAMERA_INFO_TOPIC)
+STEREO_CAMERA_TOPICS = (contract.LEFT_IMAGE_TOPIC, contract.LEFT_CAMERA_INFO_TOPIC,
+                        contract.RIGHT_IMAGE_TOPIC, contract.RIGHT_CAMERA_INFO_TOPIC)
+
+
+def ready_subscribers(stereo: bool) -> dict[str, int]:
+    """Return the subscribers the simulator's consumers need for a mono or stereo camera."""
+    if not stereo:
+        return dict(READY_SUBSCRIBERS)
+    ready = {t: n for t, n in READY_SUBSCRIBERS.items() if t not in MONO_CAMERA_TOPICS}
+    return {**dict.fromkeys(STEREO_CAMERA_TOPICS, 1), **ready}  # the tracker's
 
 
 @dataclass
@@ -104,11 +116,15 @@ class PipelineMonitor:
             return Progress(self._progress.sim_time_s, self._progress.estimates,
                             self._progress.truths, dict(self._progress.diagnostics))
 
-    def missing(self) -> list[str]:
-        """Return what the pipeline still waits for on the graph; empty when it is ready."""
+    def missing(self, subscribers: Mapping[str, int] = READY_SUBSCRIBERS) -> list[str]:
+        """
+        Return what the pipeline still waits for on the graph; empty when it is ready.
+
+        :param subscribers: topic -> subscribers needed (`ready_subscribers` of the camera).
+        """
         own = {TRACKER_POSE: 1, TRUTH_POSE: 1}
         out = []
-        for topic, needed in READY_SUBSCRIBERS.items():
+        for topic, needed in subscribers.items():
             have = self._node.count_subscribers(topic) - own.get(topic, 0)
             if have < needed:
                 out.append(f'{topic}: {have}/{needed} subscribers')
@@ -140,6 +156,7 @@ class PipelineMonitor:
 # Topics that only the pipeline's own nodes may publish: a publisher of one of them before the
 # pipeline starts is another run (or a bag being played) in the same domain.
 PIPELINE_TOPICS = (contract.CLOCK_TOPIC, contract.IMAGE_TOPIC, contract.CAMERA_INFO_TOPIC,
+                   *STEREO_CAMERA_TOPICS,
                    contract.PSM_JS_TOPIC, contract.ECM_JS_TOPIC, TRACKER_POSE, TRUTH_POSE)
 # Fast DDS participants on this machine find each other within a few hundred ms (initial
 # announcements every 0.1 s); this wait is what a domain check costs.

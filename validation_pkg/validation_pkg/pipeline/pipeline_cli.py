@@ -19,20 +19,22 @@ import time
 from bag_pkg.errors import BagError
 from bag_pkg.reader import BagReader
 from common_pkg.cli import run_cli
-from common_pkg.contract import DEFAULT_SCENARIO, IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC
+from common_pkg.contract import (COMPRESSED_SUFFIX, DEFAULT_SCENARIO, IMAGE_COMPRESSED_TOPIC,
+                                 IMAGE_TOPIC, LEFT_IMAGE_TOPIC)
 from common_pkg.output_files import write_text_atomic
 from sim_pkg.errors import SimError
 from sim_pkg.scenario import load_scenario
 from validation_pkg.errors import PipelineError, ValidationError
 from validation_pkg.pipeline.dds_profile import run_profile
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
-                                           pipeline_nodes, TrackerSettings)
-from validation_pkg.pipeline.monitor import PipelineMonitor, probe_domain, Progress
+                                           pipeline_nodes, scenario_stereo, TrackerSettings)
+from validation_pkg.pipeline.monitor import (PipelineMonitor, probe_domain, Progress,
+                                             ready_subscribers)
 from validation_pkg.pipeline.network_run import add_network_arguments, NetworkSetup
 from validation_pkg.pipeline.run_checks import (bag_state, check_arguments, check_out_dir,
                                                 DEFAULT_DOMAIN_RANGE, DEFAULT_MIN_FRAMES,
                                                 environment_domain, exit_code_for_signal,
-                                                frames_verdict)
+                                                frames_verdict, instruments_frames_verdict)
 from validation_pkg.pipeline.supervisor import (resolve_share_file, RunOutcome, StopRequested,
                                                 Supervisor)
 from validation_pkg.scoring.score_cli import score_and_print
@@ -85,7 +87,9 @@ def add_run_control_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--min-frames', type=float, default=DEFAULT_MIN_FRAMES, metavar='F',
                         help='fail (exit 1) when fewer than this fraction of the published '
                              'frames have an estimate and a truth in the score (with '
-                             f'--no-score: are in the bag) (default {DEFAULT_MIN_FRAMES})')
+                             f'--no-score: are in the bag) (default {DEFAULT_MIN_FRAMES}); with '
+                             "several instruments: of the frames where each one's band is at "
+                             'least half visible, that many with its estimate')
     parser.add_argument('--force', action='store_true',
                         help='write into an --out folder that holds other files (never over '
                              'a bag)')
@@ -276,13 +280,18 @@ def scenario_image_size(scenario: str) -> tuple[int, int]:
 
 
 def recorded_images(bag_dir: Path) -> int | None:
-    """Return the camera images (raw or compressed) in a finished bag, None when unreadable."""
+    """
+    Return the camera images (raw or compressed) in a finished bag, None when unreadable.
+
+    A stereo recording counts its left images (one per pair, as the simulator counts frames).
+    """
     try:
         topics = BagReader(str(bag_dir)).topics
     except BagError:
         return None
-    return sum(topics[t].message_count for t in (IMAGE_TOPIC, IMAGE_COMPRESSED_TOPIC)
-               if t in topics)
+    counted = (IMAGE_TOPIC, IMAGE_COMPRESSED_TOPIC, LEFT_IMAGE_TOPIC,
+               LEFT_IMAGE_TOPIC + COMPRESSED_SUFFIX)
+    return sum(topics[t].message_count for t in counted if t in topics)
 
 
 def _images_summary(monitor: PipelineMonitor, recorded: int | None, restarted: bool,
@@ -358,6 +367,8 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(out_dir, args.force)
     net = NetworkSetup(args, resolve_share_file)
     width_px, height_px = scenario_image_size(args.scenario)
+    # the graph is ready when the tracker has the mono camera, or both eyes, subscribed
+    ready = ready_subscribers(scenario_stereo(args.scenario) is not None)
     # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
                            bag_dir=bag_dir.resolve(), seed=args.seed,
@@ -400,7 +411,7 @@ def run(args: argparse.Namespace) -> int:
     settle = Settle(monitor, sup.node(SIM_NODE).log_path)
     restore = sup.install_signal_handlers()
     try:
-        outcome = sup.run(ready=monitor.missing, progress=progress,
+        outcome = sup.run(ready=lambda: monitor.missing(ready), progress=progress,
                           run_timeout_s=args.timeout, settled=settle)
         if tty and not args.quiet:
             print(file=sys.stderr)
@@ -442,7 +453,10 @@ def finish_run(args: argparse.Namespace, sup: Supervisor, outcome: RunOutcome,
         problems.append('the score is invalid: its poses come from more than one source '
                         '(see the SCORE INVALID warning above)')
     if score_code == 0:
-        verdict = frames_verdict(frames.get('matched', 0), published, args.min_frames)
+        if score.get('instruments'):
+            verdict = instruments_frames_verdict(score['instruments'], args.min_frames)
+        else:
+            verdict = frames_verdict(frames.get('matched', 0), published, args.min_frames)
         if verdict:
             problems.append(verdict)
     for name, count in outcome.restarts.items():
