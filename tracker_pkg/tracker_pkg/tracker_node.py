@@ -31,7 +31,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from tracker_pkg.compressed_image import decode_compressed
 from tracker_pkg.core.estimator import Estimate, Estimator
 from tracker_pkg.core.image_geometry import angle_deg_to_quat_wxyz
-from tracker_pkg.core.instruments import InstrumentEstimate, InstrumentSet
+from tracker_pkg.core.instruments import InstrumentEstimate, InstrumentSet, lost_in_most_frames
 from tracker_pkg.core.overlay import draw_instruments_overlay, draw_overlay
 from tracker_pkg.core.tracker import Tracker
 from tracker_pkg.errors import CameraInfoError, ImageFormatError, TrackerConfigError
@@ -70,7 +70,10 @@ class TrackerNode(Node):
         self._k_event = threading.Event()
         self._queue: FrameQueue[tuple[Image, float]] = FrameQueue(self.config.frame_queue_size)
         self.processed = 0
+        # Frames without a pose, summed over the instruments, and per instrument (several
+        # instruments: the warning judges each against the frames processed).
         self.lost = 0
+        self.lost_by: dict[str, int] = dict.fromkeys(self._instruments.names, 0)
         self.predicted = 0
         self.bad_images = 0
         self.no_camera_info = 0
@@ -204,6 +207,7 @@ class TrackerNode(Node):
                 self.predicted += estimate.status == 'predicted'
             else:
                 self.lost += 1
+                self.lost_by[answer.name] += 1
             self._publish_status(answer.name, estimate)
         now_ns = self.get_clock().now().nanoseconds
         t1 = time.perf_counter()
@@ -312,6 +316,8 @@ class TrackerNode(Node):
             'in_node_ms_median': float(np.median(in_node)),
             'in_node_ms_p95': float(np.percentile(in_node, 95)),
             **(self._stereo.diagnostics_values() if self._stereo is not None else {}),
+            **({f'lost_{name}': float(n) for name, n in self.lost_by.items()}
+               if len(self.lost_by) > 1 else {}),
         }
 
     def _publish_diagnostics(self) -> None:
@@ -321,7 +327,11 @@ class TrackerNode(Node):
         status.hardware_id = ','.join(self._instruments.names)
         if values['processed'] == 0:
             status.level, status.message = DiagnosticStatus.WARN, 'no frame tracked yet'
-        elif values['lost'] > 0.5 * values['processed']:
+        elif len(self.lost_by) > 1 and lost_in_most_frames(self.lost_by, self.processed):
+            names = lost_in_most_frames(self.lost_by, self.processed)
+            status.level = DiagnosticStatus.WARN
+            status.message = f'{", ".join(names)} lost in most frames'
+        elif len(self.lost_by) <= 1 and values['lost'] > 0.5 * values['processed']:
             status.level, status.message = DiagnosticStatus.WARN, 'target lost in most frames'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'tracking'

@@ -22,13 +22,15 @@ from __future__ import annotations
 
 import colorsys
 from dataclasses import dataclass
+import math
 from typing import Sequence
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 from tracker_pkg.core.estimator import Estimate, Estimator, PREDICTED
 from tracker_pkg.core.segmentation import HsvRange, rgb_to_hsv
-from tracker_pkg.core.tracker import CueVeto, TrackResult
+from tracker_pkg.core.tracker import CueVeto, DirectionFallback, ShaftExclude, TrackResult
 
 Box = tuple[int, int, int, int]  # x0, y0, x1, y1 (x1, y1 excluded)
 
@@ -167,6 +169,17 @@ class OcclusionConfig:
     the one that lost more of its own area is behind, and a band with at least whole_share of
     its running area is whole, hidden nowhere). An instrument's last found band marks its
     body for the others' tip-side cues for body_memory_frames frames.
+
+    The other instruments' bodies are left out of each shaft fit: a strip shaft_half_widths
+    band widths plus shaft_margin_px either side of the axis (the grey shaft is the band's
+    width, wider nearer the camera, and moves a few pixels a frame), from this frame's answer
+    when the other was tracked first, its last one otherwise (up to shaft_memory_frames old).
+    A band whose direction neither history nor the tip cue decides takes the shaft's side: the
+    shaft runs from the band to the image border, so the side of the band with shaft-grey
+    pixels on at least shaft_fraction of entry_probe_widths band widths of its axis (and the
+    other side not) is the shaft's, the tip the other's; else the sign nearest the band's last
+    found direction, when it was found within direction_memory_frames and its axis lies within
+    direction_memory_deg of it; undecided, the frame is refused (no pose).
     """
 
     tip_lengths: float = 2.5
@@ -174,6 +187,13 @@ class OcclusionConfig:
     hidden_half_widths: float = 1.5
     whole_share: float = 0.92
     body_memory_frames: int = 150
+    shaft_half_widths: float = 1.0
+    shaft_margin_px: float = 3.0
+    shaft_memory_frames: int = 15
+    entry_probe_widths: float = 4.0
+    shaft_fraction: float = 0.7
+    direction_memory_frames: int = 90
+    direction_memory_deg: float = 45.0
 
 
 def _band_size_px(raw: TrackResult) -> tuple[float, float] | None:
@@ -207,6 +227,87 @@ def body_contains(raw: TrackResult, points_px: NDArray[np.float64] | Sequence[fl
     along = p[:, 0] * dx + p[:, 1] * dy
     across = np.abs(-p[:, 0] * dy + p[:, 1] * dx)
     return bool(np.any((along <= tip_lengths * length_px) & (across <= half_widths * width_px)))
+
+
+def body_mask(raws: Sequence[TrackResult], box: Box, half_widths: float, margin_px: float,
+              tip_lengths: float = OcclusionConfig.tip_lengths) -> NDArray[np.uint8] | None:
+    """
+    Return the mask (255) of a window's pixels on the found instruments' bodies (None: none).
+
+    Each body is the strip along its band's axis, half_widths band widths plus margin_px
+    either side, from tip_lengths band lengths ahead of the band's centre back past the image
+    border (the shaft).
+    """
+    x0, y0, x1, y1 = box
+    mask: NDArray[np.uint8] | None = None
+    for raw in raws:
+        size = _band_size_px(raw)
+        if not raw.found or size is None or raw.band_centroid_px is None \
+                or raw.direction is None:
+            continue
+        length_px, width_px = size
+        cx, cy = raw.band_centroid_px[0] - x0, raw.band_centroid_px[1] - y0
+        dx, dy = raw.direction
+        ahead, behind = tip_lengths * length_px, 4096.0
+        thickness = max(1, int(round(2.0 * (half_widths * width_px + margin_px))))
+        if mask is None:
+            mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.line(mask, (int(round(cx + ahead * dx)), int(round(cy + ahead * dy))),
+                 (int(round(cx - behind * dx)), int(round(cy - behind * dy))), 255, thickness)
+    if mask is None or not mask.any():
+        return None
+    return mask
+
+
+def shaft_side_cue(rgb: NDArray[np.uint8], centre_px: tuple[float, float],
+                   axis: tuple[float, float], extent_px: tuple[float, float], width_px: float,
+                   others: Sequence[TrackResult] = (),
+                   config: OcclusionConfig = OcclusionConfig(), s_max: int = 40,
+                   v_min: int = 70, contrast: float = 255.0) -> float:
+    """
+    Return a cue for +axis as the tip from the shaft's side: +contrast, -contrast or NaN.
+
+    Samples the axis beyond each end of the band over config.entry_probe_widths band widths;
+    a sample is shaft-grey when its saturation <= s_max and value >= v_min (HSV, OpenCV
+    units), and samples outside the image are not counted. The side with shaft on
+    config.shaft_fraction of its counted samples (at least 3) while the other side has not is
+    the shaft's: the tip is the other one. NaN: undecided, also when a sample lies near
+    another instrument's body (config.hidden_half_widths), whose grey shaft it may be.
+    """
+    h, w = rgb.shape[:2]
+    gap = 0.15 * width_px + 1.0
+    probe = max(config.entry_probe_widths * width_px, 6.0)
+    fractions = []
+    for sign, end in ((1.0, extent_px[1]), (-1.0, extent_px[0])):
+        s = sign * np.linspace(abs(end) + gap, abs(end) + gap + probe, 12)
+        xs = centre_px[0] + s * axis[0]
+        ys = centre_px[1] + s * axis[1]
+        keep = (xs >= 0) & (xs <= w - 1) & (ys >= 0) & (ys <= h - 1)
+        pts = np.stack([xs[keep], ys[keep]], axis=1)
+        if any(body_contains(r, pts, config.hidden_half_widths, config.tip_lengths)
+               for r in others if r.found):
+            return math.nan
+        if int(keep.sum()) < 3:
+            fractions.append(math.nan)
+            continue
+        px = rgb[(ys[keep] + 0.5).astype(np.intp), (xs[keep] + 0.5).astype(np.intp)]
+        px = px.astype(np.int32)
+        v = px.max(axis=1)
+        s_px = np.where(v > 0, (v - px.min(axis=1)) * 255 // np.maximum(v, 1), 0)
+        fractions.append(float(np.mean((s_px <= s_max) & (v >= v_min))))
+    plus, minus = fractions
+
+    def shaft(f: float) -> bool:
+        return not math.isnan(f) and f >= config.shaft_fraction
+
+    def not_shaft(f: float) -> bool:
+        return math.isnan(f) or f < 0.5 * config.shaft_fraction
+
+    if shaft(minus) and not_shaft(plus):
+        return contrast
+    if shaft(plus) and not_shaft(minus):
+        return -contrast
+    return math.nan
 
 
 def band_points_px(raw: TrackResult) -> NDArray[np.float64] | None:
@@ -279,6 +380,63 @@ class InstrumentSet:
                        for r in found)
         return veto
 
+    def _bodies(self, i: int, raws: Sequence[TrackResult]) -> list[TrackResult]:
+        """Return the other instruments' bands for instrument i: this frame's, else recent."""
+        out = []
+        for j, last in enumerate(self._last_found):
+            if j == i:
+                continue
+            if j < len(raws) and raws[j].found:
+                out.append(raws[j])
+            elif last is not None and \
+                    self._frame - last[0] <= self.occlusion.shaft_memory_frames:
+                out.append(last[1])
+        return out
+
+    def _shaft_exclude(self, bodies: Sequence[TrackResult]) -> ShaftExclude:
+        """
+        Return the shaft fit's mask of the other instruments' bodies.
+
+        Set even when no other is found: with it the tracker also refuses a shaft fit far off
+        its band's own axis (an other's shaft that no mask covered).
+        """
+        found = [r for r in bodies if r.found]
+        c = self.occlusion
+
+        def exclude(box: Box) -> NDArray[np.uint8] | None:
+            if not found:
+                return None
+            return body_mask(found, box, c.shaft_half_widths, c.shaft_margin_px, c.tip_lengths)
+        return exclude
+
+    def _fallback(self, i: int, bodies: Sequence[TrackResult]) -> DirectionFallback:
+        """Return instrument i's direction rule for a band no history or tip cue decides."""
+        tracker = self.estimators[i].tracker
+        found = [r for r in bodies if r.found]
+        c = self.occlusion
+
+        contrast = 2.0 * tracker.config.tip_min_contrast
+        last = self._last_found[i]
+        remembered = None
+        if last is not None and last[1].direction is not None \
+                and self._frame - last[0] <= c.direction_memory_frames:
+            remembered = last[1].direction
+
+        def fallback(rgb: NDArray[np.uint8], centre: tuple[float, float],
+                     axis: tuple[float, float], extent: tuple[float, float],
+                     width_px: float) -> float:
+            cue = shaft_side_cue(rgb, centre, axis, extent, width_px, found, c,
+                                 2 * tracker.config.shaft_s_max, tracker.config.shaft_v_min,
+                                 contrast)
+            if math.isnan(cue) and remembered is not None:
+                # The instrument pivots about its remote centre: a band back after a short
+                # absence points near where it last did (an axis far from it decides nothing).
+                dot = axis[0] * remembered[0] + axis[1] * remembered[1]
+                if abs(dot) >= math.cos(math.radians(c.direction_memory_deg)):
+                    cue = contrast if dot > 0.0 else -contrast
+            return cue
+        return fallback
+
     def _share(self, i: int, raw: TrackResult) -> float:
         """Return the found band's area over its own running area (1 before a model)."""
         model = self.estimators[i].area_model_px
@@ -326,7 +484,12 @@ class InstrumentSet:
             others = [last[1] for j, last in enumerate(self._last_found)
                       if j != i and last is not None and self._frame - last[0] <= memory]
             e.tracker.cue_veto = self._veto(others, e.tracker.config.tip_probe_widths)
-        raws = [e.tracker.track(rgb, hsv) for e in self.estimators]
+        raws: list[TrackResult] = []
+        for i, e in enumerate(self.estimators):
+            bodies = self._bodies(i, raws)
+            e.tracker.shaft_exclude = self._shaft_exclude(bodies)
+            e.tracker.direction_fallback = self._fallback(i, bodies)
+            raws.append(e.tracker.track(rgb, hsv))
         for i, raw in enumerate(raws):
             if raw.found:
                 self._last_found[i] = (self._frame, raw)
@@ -354,7 +517,12 @@ class InstrumentSet:
         self._last_found = [None] * len(self.estimators)
 
 
-__all__ = ['band_hsv_for_rgb', 'band_points_px', 'body_contains', 'check_distinct_colours',
-           'FrameHsv',
-           'hsv_ranges_overlap', 'InstrumentEstimate', 'InstrumentSet', 'merge_boxes',
-           'OcclusionConfig']
+def lost_in_most_frames(lost_by: dict[str, int], processed: int) -> list[str]:
+    """Return the instruments without a pose in more than half of the processed frames."""
+    return [name for name, lost in lost_by.items() if processed > 0 and lost > 0.5 * processed]
+
+
+__all__ = ['band_hsv_for_rgb', 'band_points_px', 'body_contains', 'body_mask',
+           'check_distinct_colours', 'FrameHsv', 'hsv_ranges_overlap', 'InstrumentEstimate',
+           'InstrumentSet', 'lost_in_most_frames', 'merge_boxes', 'OcclusionConfig',
+           'shaft_side_cue']

@@ -261,10 +261,21 @@ class HsvSource(Protocol):
 
 # (centre_px, axis, extent_px along it, width_px) of a band -> its tip probes are not its own
 CueVeto = Callable[[tuple[float, float], tuple[float, float], tuple[float, float], float], bool]
+# (x0, y0, x1, y1) of a window, full frame -> mask of its pixels (255) that belong to another
+# instrument and are no shaft evidence of this one (None: none there)
+ShaftExclude = Callable[[tuple[int, int, int, int]], NDArray[np.uint8] | None]
+# (rgb, centre_px, axis, extent_px, width_px) of a band whose sign neither history nor the tip
+# cue decides -> a cue for +axis as tip_side_cue gives it (NaN: undecided, the frame refused)
+DirectionFallback = Callable[[NDArray[np.uint8], tuple[float, float], tuple[float, float],
+                              tuple[float, float], float], float]
 
 _MAX_SHAFT_FILL = 0.5
 _STRIP_REFITS = 3
 _STRIP_FRACTION = 0.9
+# Several instruments: a band at least this long for its width has an axis of its own, and a
+# shaft fit within acos(_SHAFT_BAND_COS_MIN) = 15 deg of it is this instrument's shaft.
+_BAND_AXIS_ASPECT = 1.3
+_SHAFT_BAND_COS_MIN = math.cos(math.radians(20.0))
 
 
 def _ms(t0: int, t1: int) -> float:
@@ -316,6 +327,10 @@ class Tracker:
         # Whether the tip-side probes lie on another instrument (core/instruments.py): the cue
         # there is that instrument's colour, no evidence of this one's tip side.
         self.cue_veto: CueVeto | None = None
+        # Other instruments' bodies, left out of the shaft fit, and the direction rule when
+        # nothing else decides (core/instruments.py); None: one instrument, as the paper.
+        self.shaft_exclude: ShaftExclude | None = None
+        self.direction_fallback: DirectionFallback | None = None
 
     @property
     def camera_matrix(self) -> NDArray[np.float64] | None:
@@ -515,6 +530,16 @@ class Tracker:
         axis = None
         if c.axis_source == 'shaft':
             axis = self._shaft_axis(hsv, comp, (bx, by), roi, centroid, width_guess)
+            whole = (bx + x0 > 0 and by + y0 > 0 and bx + x0 + bw < rgb.shape[1]
+                     and by + y0 + bh < rgb.shape[0])
+            if axis is not None and self.shaft_exclude is not None and blob is not None \
+                    and whole and blob.length_px >= _BAND_AXIS_ASPECT * blob.width_px:
+                # With other instruments in view, a shaft fit far off an elongated band's own
+                # axis (a band cut by the border has none) took another instrument's shaft:
+                # the band's axis instead.
+                own = principal_direction(band_px)
+                if abs(axis[0] * own[0] + axis[1] * own[1]) < _SHAFT_BAND_COS_MIN:
+                    axis = None
         if axis is None:
             axis = principal_direction(band_px)
         geometry = band_geometry(
@@ -565,6 +590,10 @@ class Tracker:
         band_v = cv2.mean(window, mask=band)[2]
         v_min = int(min(c.shaft_v_min, 0.45 * band_v))
         around = cv2.bitwise_and(disc, cv2.bitwise_not(band))
+        if self.shaft_exclude is not None:
+            other = self.shaft_exclude((x0 + sx0, y0 + sy0, x0 + sx1, y0 + sy1))
+            if other is not None:
+                around &= cv2.bitwise_not(other)
         # Every other row and column is plenty for a histogram and 10x cheaper.
         sat = np.ascontiguousarray(window[::2, ::2, 1])
         hist = cv2.calcHist([sat], [0], np.ascontiguousarray(around[::2, ::2]), [256],
@@ -643,6 +672,17 @@ class Tracker:
         if self.cue_veto is not None and self.cue_veto(band.centroid_px, band.axis,
                                                        band.extent_px, band.width_px):
             cue = math.nan
+        if (self.direction_fallback is not None and self._resolver.previous is None
+                and not abs(cue) >= c.tip_min_contrast):
+            cue = self.direction_fallback(rgb, band.centroid_px, band.axis, band.extent_px,
+                                          band.width_px)
+            if not abs(cue) >= c.tip_min_contrast:
+                t3 = time.perf_counter_ns()
+                return TrackResult(
+                    found=False, reason='direction undecided: no history, no tip cue',
+                    band_centroid_px=band.centroid_px, band_area_px=band.area_px,
+                    candidates=band.candidates,
+                    timings=TrackTimings(_ms(t0, t1), _ms(t1, t2), _ms(t2, t3), _ms(t0, t3)))
         direction = self._resolver.resolve(band.axis, cue)
         tip_end = corners[:2].mean(axis=0) - np.asarray(centroid_px)
         if tip_end[0] * direction[0] + tip_end[1] * direction[1] < 0.0:

@@ -7,7 +7,8 @@ What run_pipeline checks before it starts and decides after it ended; no rclpy h
   is never overwritten (`--force` allows an unrelated folder with files).
 - Domains: the range run_pipeline picks from when the user set no ``ROS_DOMAIN_ID``.
 - `bag_state`: finished, unfinished (with the `recover_bag` command) or missing.
-- `frames_verdict`: the `--min-frames` rule on the scored frames.
+- `frames_verdict`: the `--min-frames` rule on the scored frames; `instruments_frames_verdict`
+  the same rule per instrument of a recording with several (score.json's `instruments`).
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 import shlex
+from typing import Any
 
 from validation_pkg.errors import PipelineError
 
@@ -135,6 +137,37 @@ def frames_verdict(matched: int, published: int | None, min_fraction: float,
                 f'({100.0 * matched / published:.1f} %) were {what}; --min-frames asks for '
                 f'{100.0 * min_fraction:.0f} %')
     return None
+
+
+def instruments_frames_verdict(instruments: dict[str, Any], min_fraction: float
+                               ) -> str | None:
+    """
+    Return why too few frames of some instrument made it, None when enough did for each.
+
+    With several instruments each band is hidden on some frames by design (behind the other,
+    out of view), so the published frames are no measure: each instrument is judged on the
+    frames where its band is at least half visible (its visibility mask: score.json's
+    ``frames_visible``), of which at least min_fraction must carry its estimate (those not
+    in ``missed_visible``). An instrument never visible cannot be judged and is passed over;
+    one without visibility counts is a failure (nothing shows it was tracked).
+
+    :param instruments: score.json's ``instruments`` block.
+    """
+    problems = []
+    for name, p in (instruments.get('per_instrument') or {}).items():
+        visible, missed = p.get('frames_visible'), p.get('missed_visible')
+        if visible is None or missed is None:
+            problems.append(f'{name}: the score has no visibility counts')
+            continue
+        answered = int(visible) - int(missed)
+        if visible > 0 and answered < min_fraction * visible:
+            problems.append(f'{name}: only {answered} of {visible} frames with its band at '
+                            f'least half visible ({100.0 * answered / visible:.1f} %) had an '
+                            'estimate')
+    if not problems:
+        return None
+    return (f'{"; ".join(problems)}; --min-frames asks for {100.0 * min_fraction:.0f} % per '
+            'instrument')
 
 
 def exit_code_for_signal(signum: int) -> int:
