@@ -24,6 +24,7 @@ def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+@pytest.mark.slow  # a sim_node process over DDS: 4.5-7.5 s measured
 def test_a_stereo_run_publishes_both_eyes_with_one_stamp_and_no_mono_camera():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
