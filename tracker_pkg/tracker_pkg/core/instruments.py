@@ -185,7 +185,7 @@ class OcclusionConfig:
     tip_lengths: float = 2.5
     touch_half_widths: float = 0.75
     hidden_half_widths: float = 1.5
-    whole_share: float = 0.92
+    whole_share: float = 0.97
     body_memory_frames: int = 150
     shaft_half_widths: float = 1.0
     shaft_margin_px: float = 3.0
