@@ -16,6 +16,9 @@ import subprocess
 import sys
 import time
 
+from bag_pkg.reader import BagReader
+from common_pkg.contract import (TRUTH_MARKER_MASK_COMPRESSED_TOPIC, TRUTH_MARKER_MASK_TOPIC,
+                                 TRUTH_MARKER_POSE_TOPIC)
 import pytest
 from validation_pkg.pipeline.hosts import missing_requirements, NAME_PREFIX
 
@@ -125,21 +128,32 @@ def test_ctrl_c_mid_run_removes_the_hosts(tmp_path):
 
 def test_compressed_images_fit_a_100_mbit_link(tmp_path):
     # Raw images (221 Mbit/s) cannot cross a 100 Mbit/s cable; JPEG ones (about 6 Mbit/s)
-    # arrive whole: every frame recorded (as CompressedImage) and tracked. The raw visibility
-    # mask (74 Mbit/s, reliable) is left out: with it the recorder's cable overflows (measured:
-    # 86 of 90 images recorded).
+    # arrive whole: every frame recorded (as CompressedImage) and tracked. The visibility mask
+    # follows the camera (PNG, about 2 KB a frame; raw it is 74 Mbit/s of reliable mono8, with
+    # which the recorder's cable overflowed: 86 of 90 images recorded), recorded for every
+    # frame and read by the scorer.
     out = tmp_path / 'run'
     env = dict(os.environ)
     env.pop('ROS_DOMAIN_ID', None)
     result = subprocess.run([*_command(out, DURATION_S), '--image-transport', 'compressed',
-                             '--link-rate', '100', '--no-marker-mask'], cwd=ROOT, env=env,
+                             '--link-rate', '100'], cwd=ROOT, env=env,
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
     images = json.loads((out / 'run.json').read_text())['images']
     assert images['published'] == DURATION_S * 30
     assert images['recorded'] == images['published']
     assert images['tracker_received'] >= MIN_TRACKED * images['published']
+    with BagReader(out / 'bag') as reader:
+        counts = {t: info.message_count for t, info in reader.topics.items()}
+    assert counts[TRUTH_MARKER_MASK_COMPRESSED_TOPIC] == images['published']
+    assert counts.get(TRUTH_MARKER_MASK_TOPIC, 0) == 0
+    assert counts[TRUTH_MARKER_POSE_TOPIC] == images['published']
+    score = json.loads((out / 'score.json').read_text())
+    assert score['detection']['visibility_source'] == 'mask'
+    assert score['detection']['frames']['total'] == images['published']
     link = json.loads((out / 'link.json').read_text())['into_host']
-    # Measured: 27 KB a frame into the tracker host (2.5 MB for 90 frames), nothing dropped.
+    # Measured: 27 KB a frame into the tracker host (2.5 MB for 90 frames), 38 KB into the
+    # recorder's (images, PNG masks, truth: 5.7 MB for 150 frames), nothing dropped.
     assert link['tracker']['sent_bytes'] < images['published'] * IMAGE_BYTES / 10
+    assert link['recorder']['sent_bytes'] < images['published'] * IMAGE_BYTES / 10
     assert link['tracker']['dropped'] == 0 and link['recorder']['dropped'] == 0

@@ -7,12 +7,14 @@
 
   The same as fastdds_network_profile.xml (read it for the why of each setting) but for
   datagrams of 8972 bytes, one 9000-byte frame less the IP and UDP headers (20 + 8), so that
-  one lost packet still costs one RTPS fragment. A 640x480 rgb8 image is then 103 datagrams
-  instead of 659: on the three network namespaces of run_pipeline's hosts option, whose cables
-  are veth pairs where the sender's and receivers' kernels spend their time per packet on the
-  same two cores, the camera kept 30 Hz and the latency stamp -> pose p95 fell from 40-190 ms to
-  21 ms (docs/performance.md, "Across hosts"). On a network whose MTU is 1500 these datagrams
-  would go as 7 IP fragments each, lost whole with any one of them: use the other profile there.
+  one lost packet still costs one RTPS fragment. A 640x480 rgb8 image is then about 105
+  datagrams instead of about 690: on the three network namespaces of run_pipeline's hosts
+  option, whose cables are veth pairs where the sender's and receivers' kernels spend their
+  time per packet on the same two cores, the camera kept 29-30 Hz and the latency stamp -> pose
+  p95 was 21-27 ms in 4 of 5 runs against 41-293 ms with the other profile at MTU 1500
+  (docs/performance.md, "Across hosts"). On a network whose
+  MTU is 1500 these datagrams would go as 7 IP fragments each, lost whole with any one of them:
+  use the other profile there.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
