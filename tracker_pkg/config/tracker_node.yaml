@@ -65,7 +65,7 @@
     stereo_frame_id: 'ECM_left_optical'  # stereo: frame of the estimates
     stereo_max_pending: 4  # stereo: images of one eye waiting for their partner at most
     stereo_max_age_ms: 200.0  # stereo: the longest wait for a partner behind the newest stamp
-    stereo_point_sigma_px: 0.3  # stereo: standard deviation of the centre's disparity (px)
+    stereo_point_sigma_px: 0.5  # stereo: standard deviation of the centre's disparity (px)
     stereo_line_sigma_px: 0.15  # stereo: standard deviation of the shaft line across it (px)
     stereo_min_epipolar_angle_deg: 10.0  # stereo: closer to the rows: axis from the band's ends
     stereo_max_row_error_px: 3.0  # stereo: the right band's row within this of the left's (px)

@@ -4,8 +4,12 @@ import math
 import numpy as np
 import pytest
 from tracker_pkg.core import image_geometry as ig
-from tracker_pkg.core.stereo import (axis_to_quat_wxyz, BandView, StereoCameras, StereoConfig,
-                                     StereoError, StereoPairer, triangulate_band)
+from tracker_pkg.core.estimator import Estimator
+from tracker_pkg.core.stereo import (axis_to_quat_wxyz, BandView, silhouette_offset_px,
+                                     StereoCameras, StereoConfig, StereoError, StereoPairer,
+                                     triangulate_band)
+from tracker_pkg.core.stereo_estimator import right_tracker, StereoEstimator
+from tracker_pkg.core.tracker import Tracker, TrackerConfig
 
 FX, FY, CX, CY = 520.0, 515.0, 320.0, 240.0
 BASELINE_M = 0.0055
@@ -274,3 +278,81 @@ def test_bad_arguments():
         StereoPairer(max_pending=0)
     with pytest.raises(ValueError):
         StereoPairer().add('middle', 1, 1)
+
+
+BAND_RADIUS_M = 0.0042
+
+
+def _outline_midpoint_px(p, centre, axis, radius):
+    """
+    Return the middle of a cylinder's outlines across its axis's image, by ray casting.
+
+    Independent of stereo.silhouette_offset_px: along the normal to the axis's image through
+    the centre's image, bisect where the pixel's ray passes the axis at exactly the radius.
+    """
+    m_inv = np.linalg.inv(p[:, :3])
+    cam = -m_inv @ p[:, 3]
+    h = p @ np.append(centre, 1.0)
+    m = h[:2] / h[2]
+    h2 = p @ np.append(centre + 1e-3 * axis, 1.0)
+    d = h2[:2] / h2[2] - m
+    n = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+
+    def gap(t):
+        ray = m_inv @ np.append(m + t * n, 1.0)
+        cr = np.cross(ray, axis)
+        return abs(float((cam - centre) @ cr)) / np.linalg.norm(cr) - radius
+
+    ends = []
+    for sign in (1.0, -1.0):
+        lo, hi = 0.0, sign * 200.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if gap(mid) < 0.0 else (lo, mid)
+        ends.append(0.5 * (lo + hi))
+    return m + 0.5 * (ends[0] + ends[1]) * n
+
+
+@pytest.mark.parametrize('centre, axis', [
+    ((0.004, -0.006, 0.09), (0.3, 0.8, 0.52)),
+    ((-0.02, 0.01, 0.12), (-0.7, 0.5, -0.5)),
+    ((0.025, 0.015, 0.085), (0.9, 0.35, 0.25)),
+])
+def test_silhouette_middles_triangulate_exactly_with_the_band_radius(centre, axis):
+    """The band's pixels' middle in each eye is off the axis's image: corrected, exact."""
+    cams = _cams()
+    centre = np.asarray(centre)
+    unit = np.asarray(axis) / np.linalg.norm(axis)
+    left, right = _views(cams, centre, unit)
+    measured = []
+    for p, view in ((cams.p_left, left), (cams.p_right, right)):
+        mid = _outline_midpoint_px(p, centre, unit, BAND_RADIUS_M)
+        measured.append(BandView(tuple(mid), view.direction, view.caps_px))
+    naive = triangulate_band(cams, *measured)
+    # Uncorrected, the middles give the depth short (0.180, 0.080, 0.093 mm here; about
+    # r^2 / z for a shaft across the view): the bias the radius removes.
+    assert naive.xyz_m[2] - centre[2] < -5e-5
+    band = triangulate_band(cams, *measured, StereoConfig(band_radius_m=BAND_RADIUS_M))
+    assert np.max(np.abs(np.subtract(band.xyz_m, centre))) < 1e-9
+    assert np.max(np.abs(np.subtract(band.axis, unit))) < 1e-9
+
+
+def test_silhouette_offset_is_zero_for_a_line_and_inside_the_cylinder():
+    cams = _cams()
+    axis = np.array([0.3, 0.8, 0.52]) / np.linalg.norm([0.3, 0.8, 0.52])
+    centre = np.array([0.004, -0.006, 0.09])
+    assert np.max(np.abs(silhouette_offset_px(cams.p_left, centre, axis, 0.0))) < 1e-12
+    assert np.all(silhouette_offset_px(cams.p_left, centre, axis, 0.2) == 0.0)
+    # Exact views with no radius stay exact (the default: no correction).
+    left, right = _views(cams, centre, axis)
+    band = triangulate_band(cams, left, right, StereoConfig(band_radius_m=0.0))
+    assert np.max(np.abs(np.subtract(band.xyz_m, centre))) < 1e-9
+
+
+def test_stereo_estimator_takes_the_band_radius_from_the_tracker():
+    cfg = TrackerConfig(band_radius_m=0.005, shaft_radius_m=0.004)
+    est = StereoEstimator(Estimator(Tracker(cfg)), right_tracker(cfg), _cams())
+    assert est.config.band_radius_m == 0.005
+    own = StereoEstimator(Estimator(Tracker(cfg)), right_tracker(cfg), _cams(),
+                          StereoConfig(band_radius_m=0.0))
+    assert own.config.band_radius_m == 0.0

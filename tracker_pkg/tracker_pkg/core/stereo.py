@@ -21,6 +21,13 @@ the same rows 2 and 3 (same fy, cy: rectified, epipolar lines are image rows).
   rows, so the two are weighted by their variances (`point_sigma_px`, `line_sigma_px` /
   sin(theta)). The centre is on the left centre's ray at that depth: it projects exactly onto
   the left image's measurement.
+- The silhouettes (`StereoConfig.band_radius_m`, set by the StereoEstimator from the tracker's
+  band radius): a measured centre is the middle of the band's pixels, and under perspective
+  the middle of a cylinder's outlines is off the image of its axis, outward from the principal
+  point and differently in each eye (`silhouette_offset_px`): uncorrected, the depth comes out
+  about r^2 / z short (0.2 - 0.25 mm on suture_stereo). With the radius, each eye's centre is
+  corrected by the offset that the triangulated cylinder gives, and the pair triangulated
+  again, to the fixed point; the centre then projects onto the corrected left measurement.
 - The shaft's axis: each image line and its camera's centre span a plane (pi = P^T l); the
   axis is the planes' intersection. A line along the epipolar rows puts both planes through
   the baseline (the same plane): when theta is under `min_epipolar_angle_deg` the axis comes
@@ -45,6 +52,7 @@ from tracker_pkg.errors import TrackerError
 
 T = TypeVar('T')
 EYES = ('left', 'right')
+_SILHOUETTE_PASSES = 4
 
 
 class StereoError(TrackerError):
@@ -261,12 +269,19 @@ class BandView:
 class StereoConfig:
     """The triangulation's noise model and degeneracy threshold."""
 
-    # From the measured spread of each alone on suture_stereo's first 5 s (depth sd 0.72 mm
-    # from the points, 0.42 mm from the lines: about 0.2 px and 0.1 px of disparity), in the
-    # same ratio: the line's weight 4 sin^2(theta) times the point's.
-    point_sigma_px: float = 0.3
+    # From the measured error of each alone on suture_stereo (20 s, silhouettes corrected:
+    # depth RMSE 0.67 mm from the points, with a bias of +0.26 mm, 0.42 mm from the lines):
+    # the line's weight 11 sin^2(theta) times the point's. Fused 3D RMSE 0.447 mm against
+    # 0.473 mm with 0.3 (point sigma 0.7: 0.452; line sigma 0.1 or 0.2: 0.454).
+    point_sigma_px: float = 0.5
     line_sigma_px: float = 0.15
     min_epipolar_angle_deg: float = 10.0
+    # The band's radius (m): each eye's measured centre is the middle of the band's silhouette,
+    # which perspective puts off the image of the axis (by about r^2 / distance^2 of the
+    # centre's image offset, outward, and differently in each eye: 0.05 - 0.1 px of disparity,
+    # a depth r^2 / z short). With a radius the offset is modelled and taken off (one
+    # iteration); None or 0: the centres are taken as the axis's images (a line, no radius).
+    band_radius_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -333,13 +348,87 @@ def _line_u_at_row(view: BandView, v_px: float) -> float | None:
     return float(view.centre_px[0] + t * view.direction[0])
 
 
+def camera_centre(p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the centre of a finite projective camera P = [M | p4]: -M^-1 p4."""
+    return np.linalg.solve(p[:, :3], -p[:, 3])
+
+
+def silhouette_offset_px(p: NDArray[np.float64], centre_m: ArrayLike, axis: ArrayLike,
+                         radius_m: float) -> NDArray[np.float64]:
+    """
+    Return how far the middle of a cylinder's silhouette is from the image of its axis (px).
+
+    The cylinder (its centre, unit axis, radius) seen by camera P: its two outlines are the
+    images of the generators where the planes through the camera's centre touch it. Across the
+    image of the axis at the centre's image, the outlines' midpoint minus that image: what a
+    centre measured as the middle of the band's pixels carries on top of the axis's image.
+    Zero when the camera is inside the cylinder or looks along its axis.
+    """
+    x = np.asarray(centre_m, dtype=np.float64)
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    w = camera_centre(p) - x
+    w_perp = w - float(w @ a) * a
+    dist = float(np.linalg.norm(w_perp))
+    if not dist > radius_m:
+        return np.zeros(2)
+    e1 = w_perp / dist
+    e2 = np.cross(a, e1)
+    cos_t = radius_m / dist
+    sin_t = math.sqrt(1.0 - cos_t * cos_t)
+    vanishing = p[:, :3] @ a
+    m_h = p @ np.append(x, 1.0)
+    axis_line = np.cross(m_h, vanishing)
+    if float(np.hypot(axis_line[0], axis_line[1])) < 1e-12 * abs(axis_line[2]) or \
+            abs(m_h[2]) <= 0.0:
+        return np.zeros(2)
+    m = m_h[:2] / m_h[2]
+    normal = axis_line[:2] / float(np.hypot(axis_line[0], axis_line[1]))
+    ts = []
+    for sign in (1.0, -1.0):
+        g = x + radius_m * (cos_t * e1 + sign * sin_t * e2)
+        outline = np.cross(p @ np.append(g, 1.0), vanishing)
+        across = float(outline[:2] @ normal)
+        if abs(across) < 1e-300:
+            return np.zeros(2)
+        ts.append(-float(outline[:2] @ m + outline[2]) / across)
+    return 0.5 * (ts[0] + ts[1]) * normal
+
+
 def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
                      config: StereoConfig = StereoConfig()) -> StereoBand:
     """
     Triangulate the band's centre and the shaft's axis from a rectified pair's two views.
 
+    With `config.band_radius_m`, the views' centres are taken as the middles of the band's
+    silhouettes: a first triangulation gives the cylinder, each centre is corrected by its
+    `silhouette_offset_px` and the pair is triangulated again.
+
     :raises ValueError: a non-positive disparity (the band at or beyond infinity).
     """
+    band = _triangulate_axis_images(cams, left, right, config)
+    radius = config.band_radius_m
+    if not radius:
+        return band
+    # Each pass shrinks the centre's error by the offset's relative change with it (r / z
+    # squared, ~0.2 %): the second pass is within 2 um of the fixed point, the third 1e-11 m.
+    for _ in range(_SILHOUETTE_PASSES):
+        views = []
+        for p, view in ((cams.p_left, left), (cams.p_right, right)):
+            off = silhouette_offset_px(p, band.xyz_m, band.axis, radius)
+            views.append(BandView((view.centre_px[0] - float(off[0]),
+                                   view.centre_px[1] - float(off[1])), view.direction,
+                                  view.caps_px))
+        previous = band.xyz_m
+        band = _triangulate_axis_images(cams, views[0], views[1], config)
+        if math.dist(previous, band.xyz_m) < 1e-12:
+            break
+    return band
+
+
+def _triangulate_axis_images(cams: StereoCameras, left: BandView, right: BandView,
+                             config: StereoConfig) -> StereoBand:
+    """Triangulate two views whose centres are the images of the band's axis centre."""
     theta = _epipolar_angle_deg(left.direction)
     sin_t = math.sin(math.radians(theta))
     u_l, v_l = left.centre_px

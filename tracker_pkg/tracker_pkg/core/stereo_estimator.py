@@ -21,7 +21,7 @@ Pure numpy/OpenCV; no ROS.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
@@ -84,6 +84,9 @@ class StereoEstimator:
         """Wrap the left eye's Estimator and the right eye's Tracker (cameras: set_cameras)."""
         self.left = left
         self.right = right
+        if config.band_radius_m is None:
+            # The measured centres are the silhouettes' middles: the band's radius corrects them.
+            config = replace(config, band_radius_m=left.tracker.config.band_radius_m)
         self.config = config
         self.max_row_error_px = float(max_row_error_px)
         self.cameras: StereoCameras | None = None
