@@ -7,7 +7,9 @@ import time
 from typing import Any
 
 from common_pkg.cli import run_cli
-from common_pkg.contract import CAMERA_INFO_TOPIC, IMAGE_TOPIC, PSM, TRACKER_POSE_TOPIC
+from common_pkg.contract import (CAMERA_INFO_TOPIC, IMAGE_COMPRESSED_TOPIC, IMAGE_TOPIC, PSM,
+                                 TRACKER_POSE_TOPIC)
+from common_pkg.output_files import atomic_bag_dir, bag_inputs, check_output_bag
 from common_pkg.params import unknown_names_message
 # Measured: these two make `retrack_bag --help` take 0.25 s instead of 0.08 s (numpy, OpenCV
 # and the bag reader load). Kept at the top: still instant to a person, and a run takes seconds.
@@ -54,7 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
                     'joint states) and fresh estimates: the pose topic, the filtered pose with '
                     'covariance and the per-frame status, as tracker_node publishes them.')
     p.add_argument('in_bag', metavar='IN_BAG', help='input bag directory (or .mcap file)')
-    p.add_argument('out_bag', metavar='OUT_BAG', help='output bag directory (must not exist)')
+    p.add_argument('out_bag', metavar='OUT_BAG',
+                   help='output bag directory: new (written beside it, then renamed into '
+                        'place), never the input or inside it')
+    p.add_argument('--force', action='store_true',
+                   help='replace an existing OUT_BAG (only a bag folder, never the input)')
     p.add_argument('--params-file',
                    help="tracker_node's ROS 2 params file (defaults: the values of "
                         'share/tracker_pkg/config/tracker_node.yaml); unknown names are '
@@ -69,7 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "pass's)")
     p.add_argument('--copy-images', action='store_true',
                    help='copy the images too (the output is then as large as the input)')
-    p.add_argument('--image-topic', default=IMAGE_TOPIC)
+    p.add_argument('--image-topic', default=None,
+                   help=f'the images to track, sensor_msgs/Image or CompressedImage (JPEG, '
+                        f'PNG) (default: {IMAGE_TOPIC} when the bag has raw images, else '
+                        f'{IMAGE_COMPRESSED_TOPIC})')
     p.add_argument('--camera-info-topic', default=CAMERA_INFO_TOPIC)
     p.add_argument('--pose-topic', default=TRACKER_POSE_TOPIC)
     p.add_argument('--no-progress', action='store_true',
@@ -107,9 +116,12 @@ def _run(args: argparse.Namespace) -> int:
                              instruments=(node_cfg.instruments
                                           if [i.name for i in node_cfg.instruments] != [PSM]
                                           else ()))
+    check_output_bag(args.out_bag, inputs=bag_inputs(args.in_bag), force=args.force)
     bar = _ProgressBar(PROG, enabled=not args.no_progress and sys.stderr.isatty())
     try:
-        stats = retrack_bag(args.in_bag, args.out_bag, node_cfg.tracker, options, bar)
+        # A kill or an error mid-way leaves no half bag under OUT_BAG's name.
+        with atomic_bag_dir(args.out_bag) as partial_bag:
+            stats = retrack_bag(args.in_bag, str(partial_bag), node_cfg.tracker, options, bar)
     finally:
         bar.close()
     for warning in stats.warnings:
@@ -117,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
     print(f'{PROG}: {stats.images} images, {stats.estimates} estimates '
           f'({stats.predicted} predicted), {stats.lost} lost, {stats.bad_images} bad images, '
           f'{stats.copied} messages copied; '
-          f'{stats.frames_per_s:.0f} frames/s -> {args.out_bag}')
+          f'{stats.frames_per_s:.0f} frames/s -> {args.out_bag} (images of {stats.image_topic})')
     return 0
 
 

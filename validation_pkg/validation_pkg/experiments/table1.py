@@ -6,7 +6,9 @@ after erosion and after dilation (91 / 91, 98.5 / 98, 125.5 / 126.5 px): the raw
 the camera comes closer, which is why stage 2 draws a Virtual Rotating Bounding Rectangle of
 constant pixel size. Here the ECM's insertion moves the endoscope along its axis, the
 instrument holds its pose, and each distance is rendered by the simulator and measured with
-the tracker's own stage 1 (HSV threshold, clean-up, contours, area threshold).
+the tracker's own stage 1 (HSV threshold, clean-up, contours, area threshold). With a JPEG
+quality, each frame first goes through the compressed transport as a recorded frame does:
+encoded as sim_node publishes it, decoded by the tracker's own `decode_compressed`.
 """
 from __future__ import annotations
 
@@ -17,10 +19,13 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from common_pkg import contract
+from common_pkg.output_files import write_text_atomic
 import numpy as np
+from sim_pkg.compressed_image import encode_jpeg, JPEG_FORMAT
 from sim_pkg.errors import SimError
 from sim_pkg.scenario import load_scenario
 from sim_pkg.simulator import Simulator
+from tracker_pkg.compressed_image import decode_compressed
 from tracker_pkg.core.segmentation import clean_mask, find_blobs, rgb_to_hsv, threshold_hsv
 from tracker_pkg.core.tracker import TrackerConfig
 from validation_pkg.errors import ValidationError
@@ -28,6 +33,7 @@ from validation_pkg.errors import ValidationError
 # Table I of the paper: (zoom distance cm, area after erosion px, area after dilation px).
 PAPER_TABLE1 = ((140.0, 91.0, 91.0), (120.0, 98.5, 98.0), (70.0, 125.5, 126.5))
 DEFAULT_INSERTIONS_M = (0.0, 0.03, 0.06, 0.09)
+TABLE1_FILES = ('table1.md', 'table1.csv')
 FILTERS = ('none', 'erode', 'dilate')
 
 
@@ -56,21 +62,31 @@ def measure_areas(rgb: np.ndarray, kernel_px: int, iterations: int,
     return areas
 
 
+def check_insertions(insertions_m: Sequence[float]) -> None:
+    """Refuse no insertion or one outside the ECM's joint range (NaN included)."""
+    if not insertions_m:
+        raise Table1Error('no insertion values given')
+    for q in insertions_m:
+        if not 0.0 <= q <= 0.255:
+            raise Table1Error(f'ECM insertion {q} m is outside the joint range 0..0.255 m')
+
+
 def make_table1(insertions_m: Sequence[float] = DEFAULT_INSERTIONS_M, kernel_px: int = 3,
                 iterations: int = 1, scenario_name: str = contract.DEFAULT_SCENARIO,
-                progress: Callable[[int, int], None] | None = None) -> list[Table1Row]:
+                progress: Callable[[int, int], None] | None = None,
+                jpeg_quality: int | None = None) -> list[Table1Row]:
     """
     Render the instrument at each ECM insertion and measure the band's areas.
 
     :param insertions_m: ECM insertion values (m, 0..0.255); larger is closer.
     :param kernel_px: side of the square erosion / dilation element.
     :param iterations: erosion / dilation iterations.
+    :param jpeg_quality: measure each frame after a JPEG round trip at this quality (1..100)
+        as image_transport's compressed transport delivers it; None: the raw frame.
     """
-    if not insertions_m:
-        raise Table1Error('no insertion values given')
-    for q in insertions_m:
-        if not 0.0 <= q <= 0.255:
-            raise Table1Error(f'ECM insertion {q} m is outside the joint range 0..0.255 m')
+    check_insertions(insertions_m)
+    if jpeg_quality is not None and not 1 <= jpeg_quality <= 100:
+        raise Table1Error(f'JPEG quality {jpeg_quality} is outside 1..100')
     config = TrackerConfig()
     vrbr_area = config.vm_length_px * config.vm_width_px
     rows = []
@@ -80,6 +96,8 @@ def make_table1(insertions_m: Sequence[float] = DEFAULT_INSERTIONS_M, kernel_px:
             scenario = base.with_overrides(ecm=replace(base.ecm, insertion=float(q)))
             with Simulator(scenario) as sim:
                 rgb, _ = sim.render()
+                if jpeg_quality is not None:
+                    rgb = decode_compressed(JPEG_FORMAT, encode_jpeg(rgb, jpeg_quality))
                 distance_m = float(np.linalg.norm(sim.site_in_camera(contract.MARKER_SITE)[:3, 3]))
             areas = measure_areas(rgb, kernel_px, iterations, config.min_area_px)
             if areas['none'] <= 0.0:
@@ -144,7 +162,9 @@ def table1_csv(rows: Sequence[Table1Row]) -> str:
 def write_table1(rows: Sequence[Table1Row], out_dir: Path) -> tuple[Path, Path]:
     """Write table1.md and table1.csv into out_dir; return their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    md, csv_path = out_dir / 'table1.md', out_dir / 'table1.csv'
-    md.write_text('# Table I: contour area against zoom distance\n\n' + table1_markdown(rows))
-    csv_path.write_text(table1_csv(rows))
+    md, csv_path = (out_dir / name for name in TABLE1_FILES)
+    # Each file whole or not at all (temporary file, then a rename): a kill leaves no half.
+    write_text_atomic(md, '# Table I: contour area against zoom distance\n\n'
+                      + table1_markdown(rows))
+    write_text_atomic(csv_path, table1_csv(rows))
     return md, csv_path

@@ -7,9 +7,10 @@ import sys
 
 from common_pkg import contract
 from common_pkg.cli import run_cli
+from common_pkg.output_files import check_outputs
 from validation_pkg.errors import ValidationError
-from validation_pkg.experiments.table1 import (DEFAULT_INSERTIONS_M, make_table1, table1_markdown,
-                                               write_table1)
+from validation_pkg.experiments.table1 import (check_insertions, DEFAULT_INSERTIONS_M, make_table1,
+                                               TABLE1_FILES, table1_markdown, write_table1)
 
 KERNEL_RANGE = (1, 31)
 ITERATIONS_RANGE = (1, 100)
@@ -36,20 +37,35 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--scenario', default=contract.DEFAULT_SCENARIO,
                         help='scenario for the scene and the instrument pose (default: '
                              f'{contract.DEFAULT_SCENARIO})')
+    parser.add_argument('--jpeg-quality', type=int, default=None, metavar='Q',
+                        help='measure each frame after a JPEG round trip at quality Q '
+                             '(1..100), as the compressed image transport delivers it '
+                             '(default: the raw frames)')
+    parser.add_argument('--force', action='store_true',
+                        help='replace an existing table1.md and table1.csv in --out')
     return parser
 
 
 def _run(args: argparse.Namespace) -> int:
     # Bounded like the tracker's morph_kernel_px: a huge kernel or iteration count only makes
     # OpenCV allocate without end (100000 iterations asked it for 40 GB).
-    for option, value, (lo, hi) in (('--kernel', args.kernel, KERNEL_RANGE),
-                                    ('--iterations', args.iterations, ITERATIONS_RANGE)):
+    bounded = [('--kernel', args.kernel, KERNEL_RANGE),
+               ('--iterations', args.iterations, ITERATIONS_RANGE)]
+    if args.jpeg_quality is not None:
+        bounded.append(('--jpeg-quality', args.jpeg_quality, (1, 100)))
+    for option, value, (lo, hi) in bounded:
         if not lo <= value <= hi:
             raise ValidationError(f'{option} {value} is out of range {lo}..{hi}')
     blocker = next((p for p in reversed([args.out, *args.out.parents])
                     if p.exists() and not p.is_dir()), None)
     if blocker is not None:
         raise ValidationError(f'cannot write to {args.out}: {blocker} is not a directory')
+    check_insertions(args.insertions)
+    # Before the rendering: a refused output must not cost the minutes of the renders.
+    scenario_file = Path(args.scenario)
+    check_outputs([args.out / name for name in TABLE1_FILES],
+                  inputs=[scenario_file] if scenario_file.is_file() else [], force=args.force,
+                  option='--out')
     rendering = [False]
 
     def progress(done: int, total: int) -> None:
@@ -59,7 +75,7 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         rows = make_table1(args.insertions, args.kernel, args.iterations, args.scenario,
-                           progress=progress)
+                           progress=progress, jpeg_quality=args.jpeg_quality)
     finally:
         if rendering[0]:
             print(file=sys.stderr)  # end the progress line, also before an error
