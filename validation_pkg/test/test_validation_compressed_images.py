@@ -1,7 +1,9 @@
 """The validation side reads compressed recordings: score_bag's frame count, strips, Table I."""
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
+from types import SimpleNamespace
 
 from bag_pkg.reader import BagReader
 from bag_pkg.writer import BagWriter
@@ -11,9 +13,11 @@ import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import CompressedImage
 from sim_pkg.compressed_image import encode_jpeg, JPEG_FORMAT
+from validation_pkg.errors import PipelineError
 from validation_pkg.experiments.table1 import make_table1, Table1Error
 from validation_pkg.experiments.table1_cli import main as table1_main
 from validation_pkg.matrix.strips import read_frames
+from validation_pkg.pipeline.network_run import add_network_arguments, NetworkSetup
 from validation_pkg.scoring.bag_input import read_scoring_inputs
 from validation_pkg.scoring.synthetic import SyntheticSpec, write_synthetic_bag
 
@@ -105,3 +109,30 @@ def test_jpeg_in_the_strips_reads_as_the_tracker_does(tmp_path: Path) -> None:
     got = read_frames(tmp_path / 'b', [5_000_000_000])[5_000_000_000]
     assert got.shape == rgb.shape
     assert np.abs(got.astype(int) - rgb).mean() < 3.0   # JPEG at 95: a few grey levels
+
+
+def _network_setup(*argv: str) -> NetworkSetup:
+    parser = argparse.ArgumentParser()
+    add_network_arguments(parser)
+    return NetworkSetup(parser.parse_args(list(argv)), lambda rel: Path(rel))
+
+
+def test_run_pipeline_jpeg_quality_reaches_the_simulator_only() -> None:
+    net = _network_setup('--image-transport', 'compressed', '--jpeg-quality', '75')
+    names = ('sim_node', 'tracker_node', 'recorder_node')
+    nodes = [SimpleNamespace(name=n, command=[n]) for n in names]
+    net.place(nodes)
+    commands = {n.name: n.command for n in nodes}
+    assert 'jpeg_quality:=75' in commands['sim_node']
+    assert 'image_transport:=compressed' in commands['tracker_node']
+    assert not any('jpeg_quality' in c for c in commands['tracker_node'])
+    assert commands['recorder_node'] == ['recorder_node']
+
+
+@pytest.mark.parametrize('argv, words', [
+    (('--jpeg-quality', '75'), '--jpeg-quality needs --image-transport compressed'),
+    (('--image-transport', 'compressed', '--jpeg-quality', '0'), '--jpeg-quality 0: expected'),
+])
+def test_run_pipeline_refuses_a_jpeg_quality_it_cannot_use(argv: tuple, words: str) -> None:
+    with pytest.raises(PipelineError, match=words):
+        _network_setup(*argv)
