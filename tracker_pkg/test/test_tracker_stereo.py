@@ -332,9 +332,13 @@ def test_silhouette_middles_triangulate_exactly_with_the_band_radius(centre, axi
     # Uncorrected, the middles give the depth short (0.180, 0.080, 0.093 mm here; about
     # r^2 / z for a shaft across the view): the bias the radius removes.
     assert naive.xyz_m[2] - centre[2] < -5e-5
-    band = triangulate_band(cams, *measured, StereoConfig(band_radius_m=BAND_RADIUS_M))
+    band = triangulate_band(cams, *measured,
+                            StereoConfig(band_radius_m=BAND_RADIUS_M, silhouette_passes=6))
     assert np.max(np.abs(np.subtract(band.xyz_m, centre))) < 1e-9
     assert np.max(np.abs(np.subtract(band.axis, unit))) < 1e-9
+    # The default single pass: within a few micrometres (1.1 um measured on the first case).
+    one = triangulate_band(cams, *measured, StereoConfig(band_radius_m=BAND_RADIUS_M))
+    assert np.max(np.abs(np.subtract(one.xyz_m, centre))) < 5e-6
 
 
 def test_silhouette_offset_is_zero_for_a_line_and_inside_the_cylinder():
@@ -342,7 +346,7 @@ def test_silhouette_offset_is_zero_for_a_line_and_inside_the_cylinder():
     axis = np.array([0.3, 0.8, 0.52]) / np.linalg.norm([0.3, 0.8, 0.52])
     centre = np.array([0.004, -0.006, 0.09])
     assert np.max(np.abs(silhouette_offset_px(cams.p_left, centre, axis, 0.0))) < 1e-12
-    assert np.all(silhouette_offset_px(cams.p_left, centre, axis, 0.2) == 0.0)
+    assert silhouette_offset_px(cams.p_left, centre, axis, 0.2) == (0.0, 0.0)
     # Exact views with no radius stay exact (the default: no correction).
     left, right = _views(cams, centre, axis)
     band = triangulate_band(cams, left, right, StereoConfig(band_radius_m=0.0))

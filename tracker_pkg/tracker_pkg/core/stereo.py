@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 import math
 from typing import Callable, Generic, Sequence, TypeVar
 
@@ -52,7 +53,6 @@ from tracker_pkg.errors import TrackerError
 
 T = TypeVar('T')
 EYES = ('left', 'right')
-_SILHOUETTE_PASSES = 4
 
 
 class StereoError(TrackerError):
@@ -214,6 +214,16 @@ class StereoCameras:
                               '(Tx = -fx * baseline, right of the left camera)')
         return StereoCameras(pl.copy(), pr.copy())
 
+    @cached_property
+    def centre_left_m(self) -> tuple[float, float, float]:
+        """Return the left camera's centre (the origin for a reference P = K [I | 0])."""
+        return tuple(camera_centre(self.p_left).tolist())
+
+    @cached_property
+    def centre_right_m(self) -> tuple[float, float, float]:
+        """Return the right camera's centre (the baseline along x, rectified)."""
+        return tuple(camera_centre(self.p_right).tolist())
+
     @property
     def k_left(self) -> NDArray[np.float64]:
         """Return the left camera matrix (3x3)."""
@@ -282,6 +292,10 @@ class StereoConfig:
     # a depth r^2 / z short). With a radius the offset is modelled and taken off (one
     # iteration); None or 0: the centres are taken as the axis's images (a line, no radius).
     band_radius_m: float | None = None
+    # Correction passes: each shrinks the centre's error by ~0.6 % (steps of 0.18 mm, 1.1 um,
+    # 7 nm, 0.04 nm measured): one leaves ~1 um, far under the 0.4 mm of noise, for ~0.05 ms
+    # a pair; the fixed point (1e-9) takes four. Stops early once a pass moves it < 1e-11 m.
+    silhouette_passes: int = 1
 
 
 @dataclass(frozen=True)
@@ -353,46 +367,64 @@ def camera_centre(p: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.linalg.solve(p[:, :3], -p[:, 3])
 
 
-def silhouette_offset_px(p: NDArray[np.float64], centre_m: ArrayLike, axis: ArrayLike,
-                         radius_m: float) -> NDArray[np.float64]:
+def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _apply(p: Sequence[Sequence[float]], x: Sequence[float], w: float
+           ) -> tuple[float, float, float]:
+    """Return P (x, w): a 3x4 matrix times a homogeneous point (plain floats)."""
+    return tuple(r[0] * x[0] + r[1] * x[1] + r[2] * x[2] + r[3] * w for r in p)
+
+
+def silhouette_offset_px(p: ArrayLike, centre_m: Sequence[float], axis: Sequence[float],
+                         radius_m: float, camera_m: Sequence[float] | None = None
+                         ) -> tuple[float, float]:
     """
     Return how far the middle of a cylinder's silhouette is from the image of its axis (px).
 
-    The cylinder (its centre, unit axis, radius) seen by camera P: its two outlines are the
-    images of the generators where the planes through the camera's centre touch it. Across the
-    image of the axis at the centre's image, the outlines' midpoint minus that image: what a
-    centre measured as the middle of the band's pixels carries on top of the axis's image.
-    Zero when the camera is inside the cylinder or looks along its axis.
+    The cylinder (its centre, axis, radius) seen by camera P (its centre camera_m: computed
+    when not given): its two outlines are the images of the generators where the planes
+    through the camera's centre touch it. Across the image of the axis at the centre's image,
+    the outlines' midpoint minus that image: what a centre measured as the middle of the
+    band's pixels carries on top of the axis's image. Zero when the camera is inside the
+    cylinder or looks along its axis.
     """
-    x = np.asarray(centre_m, dtype=np.float64)
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    w = camera_centre(p) - x
-    w_perp = w - float(w @ a) * a
-    dist = float(np.linalg.norm(w_perp))
+    # Plain floats: this runs a few times a pair, and small numpy calls cost ~10 us each.
+    pm = np.asarray(p, dtype=np.float64)
+    cam = camera_centre(pm) if camera_m is None else camera_m
+    pl = pm.tolist()
+    x = [float(c) for c in centre_m]
+    n_a = math.sqrt(sum(float(c) * float(c) for c in axis))
+    a = [float(c) / n_a for c in axis]
+    w = [cam[i] - x[i] for i in range(3)]
+    wa = w[0] * a[0] + w[1] * a[1] + w[2] * a[2]
+    w_perp = [w[i] - wa * a[i] for i in range(3)]
+    dist = math.sqrt(w_perp[0] ** 2 + w_perp[1] ** 2 + w_perp[2] ** 2)
     if not dist > radius_m:
-        return np.zeros(2)
-    e1 = w_perp / dist
-    e2 = np.cross(a, e1)
+        return (0.0, 0.0)
+    e1 = [c / dist for c in w_perp]
+    e2 = _cross(a, e1)
     cos_t = radius_m / dist
     sin_t = math.sqrt(1.0 - cos_t * cos_t)
-    vanishing = p[:, :3] @ a
-    m_h = p @ np.append(x, 1.0)
-    axis_line = np.cross(m_h, vanishing)
-    if float(np.hypot(axis_line[0], axis_line[1])) < 1e-12 * abs(axis_line[2]) or \
-            abs(m_h[2]) <= 0.0:
-        return np.zeros(2)
-    m = m_h[:2] / m_h[2]
-    normal = axis_line[:2] / float(np.hypot(axis_line[0], axis_line[1]))
+    vanishing = _apply(pl, a, 0.0)
+    m_h = _apply(pl, x, 1.0)
+    axis_line = _cross(m_h, vanishing)
+    n_line = math.hypot(axis_line[0], axis_line[1])
+    if not n_line > 1e-12 * abs(axis_line[2]) or m_h[2] == 0.0:
+        return (0.0, 0.0)
+    mu, mv = m_h[0] / m_h[2], m_h[1] / m_h[2]
+    nu, nv = axis_line[0] / n_line, axis_line[1] / n_line
     ts = []
     for sign in (1.0, -1.0):
-        g = x + radius_m * (cos_t * e1 + sign * sin_t * e2)
-        outline = np.cross(p @ np.append(g, 1.0), vanishing)
-        across = float(outline[:2] @ normal)
-        if abs(across) < 1e-300:
-            return np.zeros(2)
-        ts.append(-float(outline[:2] @ m + outline[2]) / across)
-    return 0.5 * (ts[0] + ts[1]) * normal
+        g = [x[i] + radius_m * (cos_t * e1[i] + sign * sin_t * e2[i]) for i in range(3)]
+        outline = _cross(_apply(pl, g, 1.0), vanishing)
+        across = outline[0] * nu + outline[1] * nv
+        if across == 0.0:
+            return (0.0, 0.0)
+        ts.append(-(outline[0] * mu + outline[1] * mv + outline[2]) / across)
+    t = 0.5 * (ts[0] + ts[1])
+    return (t * nu, t * nv)
 
 
 def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
@@ -410,18 +442,17 @@ def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
     radius = config.band_radius_m
     if not radius:
         return band
-    # Each pass shrinks the centre's error by the offset's relative change with it (r / z
-    # squared, ~0.2 %): the second pass is within 2 um of the fixed point, the third 1e-11 m.
-    for _ in range(_SILHOUETTE_PASSES):
+    eyes = ((cams.p_left, cams.centre_left_m, left), (cams.p_right, cams.centre_right_m, right))
+    for _ in range(config.silhouette_passes):
         views = []
-        for p, view in ((cams.p_left, left), (cams.p_right, right)):
-            off = silhouette_offset_px(p, band.xyz_m, band.axis, radius)
+        for p, cam, view in eyes:
+            off = silhouette_offset_px(p, band.xyz_m, band.axis, radius, cam)
             views.append(BandView((view.centre_px[0] - float(off[0]),
                                    view.centre_px[1] - float(off[1])), view.direction,
                                   view.caps_px))
         previous = band.xyz_m
         band = _triangulate_axis_images(cams, views[0], views[1], config)
-        if math.dist(previous, band.xyz_m) < 1e-12:
+        if math.dist(previous, band.xyz_m) < 1e-11:
             break
     return band
 
@@ -440,7 +471,8 @@ def _triangulate_axis_images(cams: StereoCameras, left: BandView, right: BandVie
     if u_line is not None and sin_t > 0.0:
         weights.append((sin_t / config.line_sigma_px) ** 2)
         values.append(float(u_l - u_line))
-    disparity = float(np.dot(weights, values) / np.sum(weights))
+    # Plain floats (two terms): numpy's dot and sum cost more than the arithmetic here.
+    disparity = sum(w * x for w, x in zip(weights, values)) / sum(weights)
     depth = cams.depth_m(disparity)
     if not math.isfinite(depth):
         raise ValueError(f"disparity {disparity:.3f} px is not beyond the pair's offset "
