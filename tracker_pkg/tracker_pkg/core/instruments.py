@@ -30,7 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from tracker_pkg.core.estimator import Estimate, Estimator, PREDICTED
 from tracker_pkg.core.segmentation import HsvRange, rgb_to_hsv
-from tracker_pkg.core.tracker import CueVeto, DirectionFallback, ShaftExclude, TrackResult
+from tracker_pkg.core.tracker import (CueVeto, DirectionFallback, ShaftExclude, ShaftHold,
+                                      TrackResult)
 
 Box = tuple[int, int, int, int]  # x0, y0, x1, y1 (x1, y1 excluded)
 
@@ -180,6 +181,12 @@ class OcclusionConfig:
     other side not) is the shaft's, the tip the other's; else the sign nearest the band's last
     found direction, when it was found within direction_memory_frames and its axis lies within
     direction_memory_deg of it; undecided, the frame is refused (no pose).
+
+    Each instrument pivots about its remote centre, so its image axis passes through the
+    remote centre's image (`InstrumentSet.pivot_px`, learnt from pivot_min_frames uncut shaft
+    fits whose directions spread at least pivot_min_spread_deg and whose lines meet within
+    pivot_max_ratio): a shaft fit cut by another's body mask, or more than pivot_max_dev_deg
+    off the line from its band to that pivot, takes the line.
     """
 
     tip_lengths: float = 2.5
@@ -194,6 +201,10 @@ class OcclusionConfig:
     shaft_fraction: float = 0.7
     direction_memory_frames: int = 90
     direction_memory_deg: float = 45.0
+    pivot_min_frames: int = 30
+    pivot_max_ratio: float = 0.05
+    pivot_min_spread_deg: float = 1.0
+    pivot_max_dev_deg: float = 5.0
 
 
 def _band_size_px(raw: TrackResult) -> tuple[float, float] | None:
@@ -350,6 +361,9 @@ class InstrumentSet:
         # others' tip-side cues (it moves a few pixels a frame, and its shaft stays in view
         # while its band is hidden), for up to occlusion.body_memory_frames.
         self._last_found: list[tuple[int, TrackResult] | None] = [None] * len(self.estimators)
+        # Each instrument's axes as lines l (l . p = 0), summed as l l^T: its pivot.
+        self._pivot_lines = [np.zeros((3, 3)) for _ in self.estimators]
+        self._pivot_frames = [0] * len(self.estimators)
         self._frame = 0
 
     def __len__(self) -> int:
@@ -437,6 +451,69 @@ class InstrumentSet:
             return cue
         return fallback
 
+    def pivot_px(self, i: int) -> NDArray[np.float64] | None:
+        """
+        Return instrument i's pivot in the image, homogeneous (3,), or None while unknown.
+
+        The shaft passes through the remote centre, fixed under a fixed endoscope: every
+        image axis of the shaft passes through the remote centre's image (homogeneous, so a
+        point far outside the image or at infinity is fine). It is the least-squares meeting
+        point of the axes of the frames whose shaft fit was neither cut by another body nor
+        replaced, once occlusion.pivot_min_frames of them are in, their directions spread
+        (RMS) at least occlusion.pivot_min_spread_deg, and they meet at a point (smallest
+        eigenvalue at most occlusion.pivot_max_ratio of the next).
+        """
+        c = self.occlusion
+        if self._pivot_frames[i] < c.pivot_min_frames:
+            return None
+        lines = self._pivot_lines[i] / self._pivot_frames[i]
+        # The lines' normals: their spread of directions (RMS about the mean, as a sine); axes
+        # that all point one way meet nowhere in particular.
+        spread = np.linalg.eigvalsh(lines[:2, :2])
+        if spread[0] < math.sin(math.radians(c.pivot_min_spread_deg)) ** 2 * spread.sum():
+            return None
+        values, vectors = np.linalg.eigh(lines)
+        if values[0] > c.pivot_max_ratio * values[1]:
+            return None
+        return vectors[:, 0]
+
+    def _hold(self, i: int) -> ShaftHold:
+        """
+        Return instrument i's shaft rule: the axis toward its pivot when its own fit is unsure.
+
+        A shaft fit cut by another instrument's body mask, or none, or one more than
+        occlusion.pivot_max_dev_deg off the line from the band to the pivot (the fit took
+        another's shaft that no mask covered), is replaced by that line.
+        """
+        pivot = self.pivot_px(i)
+        cos_max = math.cos(math.radians(self.occlusion.pivot_max_dev_deg))
+
+        def hold(centroid: tuple[float, float], width_px: float,
+                 fit: tuple[float, float] | None, cut: bool) -> tuple[float, float] | None:
+            if pivot is None:
+                return None
+            px, py, pw = pivot
+            dx, dy = px - pw * centroid[0], py - pw * centroid[1]
+            norm = math.hypot(dx, dy)
+            if norm == 0.0:
+                return None
+            if not cut and fit is not None and abs(fit[0] * dx + fit[1] * dy) >= cos_max * norm:
+                return None
+            return (dx / norm, dy / norm)
+        return hold
+
+    def _learn_pivot(self, i: int, raw: TrackResult) -> None:
+        """Add a found band's axis to instrument i's pivot when its own shaft fit decided it."""
+        tracker = self.estimators[i].tracker
+        if tracker.last_shaft_cut or tracker.last_shaft_held or raw.partial \
+                or raw.band_centroid_px is None or raw.direction is None:
+            return
+        cx, cy = raw.band_centroid_px
+        dx, dy = raw.direction
+        line = np.array([-dy, dx, dy * cx - dx * cy])
+        self._pivot_lines[i] += np.outer(line, line)
+        self._pivot_frames[i] += 1
+
     def _share(self, i: int, raw: TrackResult) -> float:
         """Return the found band's area over its own running area (1 before a model)."""
         model = self.estimators[i].area_model_px
@@ -489,10 +566,12 @@ class InstrumentSet:
             bodies = self._bodies(i, raws)
             e.tracker.shaft_exclude = self._shaft_exclude(bodies)
             e.tracker.direction_fallback = self._fallback(i, bodies)
+            e.tracker.shaft_hold = self._hold(i)
             raws.append(e.tracker.track(rgb, hsv))
         for i, raw in enumerate(raws):
             if raw.found:
                 self._last_found[i] = (self._frame, raw)
+                self._learn_pivot(i, raw)
         self.last_hsv_conversions = hsv.conversions
         out = []
         for i, (e, raw) in enumerate(zip(self.estimators, raws)):
@@ -515,6 +594,8 @@ class InstrumentSet:
         for e in self.estimators:
             e.reset()
         self._last_found = [None] * len(self.estimators)
+        self._pivot_lines = [np.zeros((3, 3)) for _ in self.estimators]
+        self._pivot_frames = [0] * len(self.estimators)
 
 
 def lost_in_most_frames(lost_by: dict[str, int], processed: int) -> list[str]:

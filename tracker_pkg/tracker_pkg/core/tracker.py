@@ -268,6 +268,10 @@ ShaftExclude = Callable[[tuple[int, int, int, int]], NDArray[np.uint8] | None]
 # cue decides -> a cue for +axis as tip_side_cue gives it (NaN: undecided, the frame refused)
 DirectionFallback = Callable[[NDArray[np.uint8], tuple[float, float], tuple[float, float],
                               tuple[float, float], float], float]
+# (band centroid_px, width_px, shaft fit axis or None, whether shaft_exclude cut shaft pixels
+# from the fit) -> the axis to use instead of the fit (None: keep the fit)
+ShaftHold = Callable[[tuple[float, float], float, tuple[float, float] | None, bool],
+                     tuple[float, float] | None]
 
 _MAX_SHAFT_FILL = 0.5
 _STRIP_REFITS = 3
@@ -331,6 +335,12 @@ class Tracker:
         # nothing else decides (core/instruments.py); None: one instrument, as the paper.
         self.shaft_exclude: ShaftExclude | None = None
         self.direction_fallback: DirectionFallback | None = None
+        self.shaft_hold: ShaftHold | None = None
+        # Whether the last band's shaft fit lost shaft-coloured pixels to shaft_exclude, and
+        # whether shaft_hold replaced it (core/instruments.py learns its pivot from the rest).
+        self.last_shaft_cut = False
+        self.last_shaft_held = False
+        self._shaft_cut = False
 
     @property
     def camera_matrix(self) -> NDArray[np.float64] | None:
@@ -528,6 +538,8 @@ class Tracker:
         # diameter) whatever its orientation: it sizes the shaft disc.
         width_guess = blob.width_px if blob is not None else float(min(bw, bh))
         axis = None
+        self._shaft_cut = False
+        self.last_shaft_held = False
         if c.axis_source == 'shaft':
             axis = self._shaft_axis(hsv, comp, (bx, by), roi, centroid, width_guess)
             whole = (bx + x0 > 0 and by + y0 > 0 and bx + x0 + bw < rgb.shape[1]
@@ -540,6 +552,12 @@ class Tracker:
                 own = principal_direction(band_px)
                 if abs(axis[0] * own[0] + axis[1] * own[1]) < _SHAFT_BAND_COS_MIN:
                     axis = None
+            self.last_shaft_cut = self._shaft_cut
+            if self.shaft_hold is not None:
+                held = self.shaft_hold(centroid, width_guess, axis, self._shaft_cut)
+                if held is not None:
+                    axis = held
+                    self.last_shaft_held = True
         if axis is None:
             axis = principal_direction(band_px)
         geometry = band_geometry(
@@ -590,6 +608,7 @@ class Tracker:
         band_v = cv2.mean(window, mask=band)[2]
         v_min = int(min(c.shaft_v_min, 0.45 * band_v))
         around = cv2.bitwise_and(disc, cv2.bitwise_not(band))
+        other = None
         if self.shaft_exclude is not None:
             other = self.shaft_exclude((x0 + sx0, y0 + sy0, x0 + sx1, y0 + sy1))
             if other is not None:
@@ -600,6 +619,9 @@ class Tracker:
                             [0, 256]).ravel()
         s_max = min(c.shaft_s_max, _otsu_threshold(hist))
         shaft = cv2.inRange(window, (0, 0, v_min), (179, s_max, 255))
+        if other is not None:
+            # Another instrument's body took shaft pixels of this disc: the fit may be biased.
+            self._shaft_cut = cv2.countNonZero(shaft & other & disc) > 0
         shaft &= around
         shaft_count = cv2.countNonZero(shaft)
         if shaft_count < max(10, 0.5 * band_count):
