@@ -27,7 +27,8 @@ the same rows 2 and 3 (same fy, cy: rectified, epipolar lines are image rows).
   point and differently in each eye (`silhouette_offset_px`): uncorrected, the depth comes out
   about r^2 / z short (0.2 - 0.25 mm on suture_stereo). With the radius, each eye's centre is
   corrected by the offset that the triangulated cylinder gives, and the pair triangulated
-  again, to the fixed point; the centre then projects onto the corrected left measurement.
+  again (`silhouette_passes`, 1: within ~1 um of the fixed point); the centre then projects
+  onto the corrected left measurement.
 - The shaft's axis: each image line and its camera's centre span a plane (pi = P^T l); the
   axis is the planes' intersection. A line along the epipolar rows puts both planes through
   the baseline (the same plane): when theta is under `min_epipolar_angle_deg` the axis comes
