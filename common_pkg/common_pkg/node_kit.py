@@ -172,7 +172,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None, *
     try:
         # The executor first: created after a signal has shut the context down, rclpy's
         # executor fails in its constructor and prints an ignored error from __del__.
-        executor = SingleThreadedExecutor()
+        with startup_signals.deferred_sigint():
+            executor = SingleThreadedExecutor()
         node = make_node()
         if spin is None:
             rclpy.spin(node, executor=executor)

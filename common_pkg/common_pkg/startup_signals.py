@@ -20,12 +20,14 @@ node started directly, ``launch_scripts/setup_env`` writes a ``.pth`` that block
 this venv's ``*_node`` scripts from the venv's first ``.pth`` line: only the interpreter's
 start before it is left (docs/faults.md, "Not covered").
 """
+from contextlib import contextmanager
 import os
 import signal
 import sys
+from typing import Iterator
 
 EXIT_INTERRUPTED = 130
-_state = {'started': False}
+_state = {'started': False, 'deferring': False, 'pending': False, 'stderr_fd': 2}
 
 
 def _program() -> str:
@@ -35,10 +37,14 @@ def _program() -> str:
 def _interrupted_while_starting(_signum: int, _frame: object) -> None:
     """End the node quietly while it starts; a KeyboardInterrupt once it runs."""
     if _state['started']:
+        if _state['deferring']:
+            _state['pending'] = True
+            return
         raise KeyboardInterrupt
     try:
-        sys.stderr.write(f'{_program()}: interrupted while starting\n')
         sys.stderr.flush()
+        # The stderr of the start (rclpy.init holds fd 2 in a temporary file meanwhile).
+        os.write(_state['stderr_fd'], f'{_program()}: interrupted while starting\n'.encode())
     except (OSError, ValueError):
         pass
     # Not SystemExit: raised inside a C extension's import (rclpy's pybind11 module, OpenCV)
@@ -59,10 +65,32 @@ def install() -> bool:
     if (_program().endswith('_node')
             and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
         signal.signal(signal.SIGINT, _interrupted_while_starting)
+        try:
+            _state['stderr_fd'] = os.dup(2)
+        except OSError:
+            pass
         installed = True
     if signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, ()):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     return installed
+
+
+@contextmanager
+def deferred_sigint() -> Iterator[None]:
+    """
+    Hold the KeyboardInterrupt of a SIGINT until the block ends, in a started node.
+
+    For an object that must not be left half built: rclpy's executor interrupted in its
+    constructor printed an ignored AttributeError from its __del__ (seen 1 in 500 SIGINTs).
+    """
+    _state['deferring'] = True
+    try:
+        yield
+    finally:
+        _state['deferring'] = False
+        if _state['pending']:
+            _state['pending'] = False
+            raise KeyboardInterrupt
 
 
 def block_sigint_in_child() -> None:
