@@ -271,6 +271,37 @@ def test_a_domain_with_a_foreign_publisher_is_refused():
         rclpy.try_shutdown(context=context)
 
 
+@pytest.mark.parametrize('name', ['pipeline_monitor', 'recorder_node'])
+def test_a_domain_where_another_run_is_starting_is_refused(name):
+    # The other run's monitor (or a node of it) is up but nothing publishes yet: the window in
+    # which two runs given the same domain both went ahead on a loaded machine.
+    domain = int(os.environ['ROS_DOMAIN_ID'])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        other = Node(name, context=context)
+        with pytest.raises(PipelineError, match=f'domain {domain} is in use: another run is '
+                           f'starting there \\(nodes {name}\\)'):
+            choose_domain(domain, None)
+        other.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_domain_with_an_unrelated_node_only_is_kept():
+    domain = int(os.environ['ROS_DOMAIN_ID'])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        other = Node('a_users_own_node', context=context)
+        chosen, monitor = choose_domain(domain, None)
+        monitor.close()
+        assert chosen == domain
+        other.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_two_interleaved_sources_make_the_score_invalid(tmp_path):
     # Two runs on one domain: their messages alternate in the recording.
     write_synthetic_bag(tmp_path / 'a', SyntheticSpec(frames=60, start_s=100))

@@ -135,10 +135,16 @@ class PipelineMonitor:
         return out
 
     def other_nodes(self) -> list[str]:
-        """Return the names of the ROS nodes in the domain other than this monitor."""
+        """
+        Return the names of the ROS nodes in the domain other than this monitor.
+
+        Another run's monitor has this one's name: only one node of that name is this one.
+        """
+        names = sorted(name for name, _ns in self._node.get_node_names_and_namespaces())
         own = self._node.get_name()
-        return sorted(name for name, _ns in self._node.get_node_names_and_namespaces()
-                      if name != own)
+        if own in names:
+            names.remove(own)
+        return names
 
     def publishers(self, topics: Iterable[str]) -> dict[str, int]:
         """Return the publisher count of each topic that has any."""
@@ -152,6 +158,11 @@ class PipelineMonitor:
         rclpy.try_shutdown(context=self._context)
         self._thread.join(timeout=2.0)
 
+
+# The names of a run's own nodes (its monitor and the supervisor's nodes): one of them in a
+# domain is another run there, even before its nodes publish anything.
+PIPELINE_NODE_NAMES = frozenset({'pipeline_monitor', 'sim_node', 'tracker_node',
+                                 'kinematics_node', 'kinematics_node_psm2', 'recorder_node'})
 
 # Topics that only the pipeline's own nodes may publish: a publisher of one of them before the
 # pipeline starts is another run (or a bag being played) in the same domain.

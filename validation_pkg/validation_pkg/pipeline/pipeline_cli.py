@@ -28,8 +28,8 @@ from validation_pkg.errors import PipelineError, ValidationError
 from validation_pkg.pipeline.dds_profile import run_profile
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
                                            pipeline_nodes, scenario_stereo, TrackerSettings)
-from validation_pkg.pipeline.monitor import (PipelineMonitor, probe_domain, Progress,
-                                             ready_subscribers)
+from validation_pkg.pipeline.monitor import (PIPELINE_NODE_NAMES, PipelineMonitor,
+                                             probe_domain, Progress, ready_subscribers)
 from validation_pkg.pipeline.network_run import add_network_arguments, NetworkSetup
 from validation_pkg.pipeline.run_checks import (bag_state, check_arguments, check_out_dir,
                                                 DEFAULT_DOMAIN_RANGE, DEFAULT_MIN_FRAMES,
@@ -252,11 +252,17 @@ def choose_domain(explicit: int | None, env_value: str | None,
     """
     wanted = explicit if explicit is not None else environment_domain(env_value)
     if wanted is not None:
-        monitor, _others, publishers = probe_domain(wanted)
-        if publishers:
+        monitor, others, publishers = probe_domain(wanted)
+        runs = sorted(set(others) & PIPELINE_NODE_NAMES)
+        if publishers or runs:
             monitor.close()
-            taken = ', '.join(f'{t} ({n})' for t, n in sorted(publishers.items()))
-            raise PipelineError(f'domain {wanted} is in use: other nodes publish {taken}; '
+            if publishers:
+                taken = ', '.join(f'{t} ({n})' for t, n in sorted(publishers.items()))
+                what = f'other nodes publish {taken}'
+            else:
+                # Another run still starting: its monitor or nodes are up, not yet publishing.
+                what = f'another run is starting there (nodes {", ".join(runs)})'
+            raise PipelineError(f'domain {wanted} is in use: {what}; '
                                 'stop them or choose another --domain-id')
         return wanted, monitor
     domains = list(DEFAULT_DOMAIN_RANGE)
