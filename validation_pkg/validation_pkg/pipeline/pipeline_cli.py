@@ -28,8 +28,8 @@ from validation_pkg.errors import PipelineError, ValidationError
 from validation_pkg.pipeline.dds_profile import run_profile
 from validation_pkg.pipeline.graph import (DDS_PROFILE_ENV, DDS_PROFILE_FILE, parse_tracker_param,
                                            pipeline_nodes, scenario_stereo, TrackerSettings)
-from validation_pkg.pipeline.monitor import (PIPELINE_NODE_NAMES, PipelineMonitor,
-                                             probe_domain, Progress, ready_subscribers)
+from validation_pkg.pipeline.monitor import (PIPELINE_NODE_NAMES, PipelineMonitor, probe_domain,
+                                             Progress, ready_subscribers)
 from validation_pkg.pipeline.network_run import add_network_arguments, NetworkSetup
 from validation_pkg.pipeline.run_checks import (bag_state, check_arguments, check_out_dir,
                                                 DEFAULT_DOMAIN_RANGE, DEFAULT_MIN_FRAMES,
