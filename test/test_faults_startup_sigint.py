@@ -100,3 +100,45 @@ def test_a_program_that_is_not_a_node_gets_sigint_unblocked(tmp_path: Path) -> N
     proc = subprocess.run([str(script)], capture_output=True, text=True, timeout=60,
                           preexec_fn=stop_when_parent_dies(os.getpid(), block_sigint=True))
     assert (proc.returncode, proc.stdout) == (0, 'False True\n'), proc.stderr
+
+
+# Launched straight from a shell (no supervisor to block SIGINT): the window a user's Ctrl-C
+# hits is the interpreter's own start, where the .pth line has not run yet. setup_env gives
+# the node scripts a shebang through GNU env's --block-signal, which closes it.
+DIRECT_DELAYS_MS = (0, 2, 5, 10, 15, 20, 30, 40, 50, 70)
+
+
+def interrupt_direct(node: str, delay_ms: int, out: Path) -> tuple[int, str]:
+    """Start a node's script as a shell would, SIGINT it after delay_ms; return code, stderr."""
+    args = [str(BIN / node), '--ros-args']
+    if node == 'recorder_node':
+        args += ['-p', f'output:={out}']
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=os.environ.copy(), start_new_session=True)
+    time.sleep(delay_ms / 1000.0)
+    proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+@pytest.mark.ros
+def test_sigint_early_in_a_node_started_from_a_shell_is_one_line_and_130(
+        tmp_path: Path) -> None:
+    wrong = []
+    for node in NODES:
+        for delay_ms in DIRECT_DELAYS_MS:
+            code, err = interrupt_direct(node, delay_ms, tmp_path / f'bag_{node}_{delay_ms}')
+            line = f'{node}: interrupted while starting'
+            # Or, a signal sent before env has blocked it (the first ~1 ms): the default
+            # action ends the process before any of it ran, silently (a shell says 130).
+            killed_before_start = code == -signal.SIGINT and err == ''
+            if 'Traceback' in err or not (
+                    (code == EXIT_INTERRUPTED and err.strip() == line) or code == 0
+                    or killed_before_start):
+                wrong.append((node, delay_ms, code, err[-1500:]))
+    assert wrong == []
