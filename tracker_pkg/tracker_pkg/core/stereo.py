@@ -49,7 +49,6 @@ from typing import Callable, Generic, Sequence, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from tracker_pkg.core.image_geometry import matrix_to_quat_wxyz
 from tracker_pkg.errors import TrackerError
 
 T = TypeVar('T')
@@ -169,6 +168,14 @@ class StereoPairer(Generic[T]):
 # --- triangulation --------------------------------------------------------------------------
 
 
+_Rows = tuple[tuple[float, float, float, float], ...]
+
+
+def _rows(p: NDArray[np.float64]) -> _Rows:
+    """Return a 3x4 matrix as a tuple of rows of Python floats."""
+    return tuple(tuple(float(c) for c in row) for row in np.asarray(p).tolist())
+
+
 def _finite_matrix(p: ArrayLike, name: str) -> NDArray[np.float64]:
     try:
         m = np.asarray(p, dtype=np.float64).reshape(3, 4)
@@ -216,6 +223,16 @@ class StereoCameras:
         return StereoCameras(pl.copy(), pr.copy())
 
     @cached_property
+    def rows_left(self) -> _Rows:
+        """Return the left P as plain floats (per-pair arithmetic on 3-vectors is cheaper so)."""
+        return _rows(self.p_left)
+
+    @cached_property
+    def rows_right(self) -> _Rows:
+        """Return the right P as plain floats."""
+        return _rows(self.p_right)
+
+    @cached_property
     def centre_left_m(self) -> tuple[float, float, float]:
         """Return the left camera's centre (the origin for a reference P = K [I | 0])."""
         return tuple(camera_centre(self.p_left).tolist())
@@ -242,23 +259,29 @@ class StereoCameras:
 
     def disparity_offset_px(self) -> float:
         """Return u_l - u_r of a point at infinity (cx_l - cx_r)."""
-        return float(self.p_left[0, 2] - self.p_right[0, 2])
+        return self.rows_left[0][2] - self.rows_right[0][2]
 
     def depth_m(self, disparity_px: float) -> float:
         """Return the depth of a disparity u_l - u_r (m; inf at no disparity)."""
-        d = disparity_px - self.disparity_offset_px()
-        return float(-self.p_right[0, 3] / d) if d > 0.0 else math.inf
+        d = float(disparity_px) - self.disparity_offset_px()
+        return -self.rows_right[0][3] / d if d > 0.0 else math.inf
 
     def disparity_px(self, depth_m: float) -> float:
         """Return the disparity u_l - u_r of a point at depth_m."""
-        return float(-self.p_right[0, 3] / depth_m + self.disparity_offset_px())
+        return -self.rows_right[0][3] / float(depth_m) + self.disparity_offset_px()
 
     def left_ray_point(self, uv_px: Sequence[float], depth_m: float) -> NDArray[np.float64]:
         """Return the point at depth_m on the left camera's ray through uv_px."""
-        k = self.p_left[:, :3]
-        y = (uv_px[1] - k[1, 2]) / k[1, 1] * depth_m
-        x = (uv_px[0] - k[0, 2] - k[0, 1] * y / depth_m) / k[0, 0] * depth_m
-        return np.array([x, y, depth_m])
+        return np.array(self.left_ray_xyz(uv_px[0], uv_px[1], depth_m))
+
+    def left_ray_xyz(self, u_px: float, v_px: float, depth_m: float
+                     ) -> tuple[float, float, float]:
+        """Return left_ray_point as plain floats."""
+        k = self.rows_left
+        z = float(depth_m)
+        y = (float(v_px) - k[1][2]) / k[1][1] * z
+        x = (float(u_px) - k[0][2] - k[0][1] * y / z) / k[0][0] * z
+        return (x, y, z)
 
     def project(self, eye: str, xyz_m: ArrayLike) -> NDArray[np.float64]:
         """Return the pixel (u, v) of a left-frame point in one eye."""
@@ -294,7 +317,7 @@ class StereoConfig:
     # iteration); None or 0: the centres are taken as the axis's images (a line, no radius).
     band_radius_m: float | None = None
     # Correction passes: each shrinks the centre's error by ~0.6 % (steps of 0.18 mm, 1.1 um,
-    # 7 nm, 0.04 nm measured): one leaves ~1 um, far under the 0.4 mm of noise, for ~0.05 ms
+    # 7 nm, 0.04 nm measured): one leaves ~1 um, far under the 0.4 mm of noise, for ~0.015 ms
     # a pair; the fixed point (1e-9) takes four. Stops early once a pass moves it < 1e-11 m.
     silhouette_passes: int = 1
 
@@ -375,7 +398,11 @@ def _cross(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]
 def _apply(p: Sequence[Sequence[float]], x: Sequence[float], w: float
            ) -> tuple[float, float, float]:
     """Return P (x, w): a 3x4 matrix times a homogeneous point (plain floats)."""
-    return tuple(r[0] * x[0] + r[1] * x[1] + r[2] * x[2] + r[3] * w for r in p)
+    x0, x1, x2 = x[0], x[1], x[2]
+    r0, r1, r2 = p[0], p[1], p[2]
+    return (r0[0] * x0 + r0[1] * x1 + r0[2] * x2 + r0[3] * w,
+            r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * w,
+            r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * w)
 
 
 def silhouette_offset_px(p: ArrayLike, centre_m: Sequence[float], axis: Sequence[float],
@@ -391,20 +418,26 @@ def silhouette_offset_px(p: ArrayLike, centre_m: Sequence[float], axis: Sequence
     band's pixels carries on top of the axis's image. Zero when the camera is inside the
     cylinder or looks along its axis.
     """
-    # Plain floats: this runs a few times a pair, and small numpy calls cost ~10 us each.
     pm = np.asarray(p, dtype=np.float64)
-    cam = camera_centre(pm) if camera_m is None else camera_m
-    pl = pm.tolist()
-    x = [float(c) for c in centre_m]
-    n_a = math.sqrt(sum(float(c) * float(c) for c in axis))
-    a = [float(c) / n_a for c in axis]
-    w = [cam[i] - x[i] for i in range(3)]
-    wa = w[0] * a[0] + w[1] * a[1] + w[2] * a[2]
-    w_perp = [w[i] - wa * a[i] for i in range(3)]
-    dist = math.sqrt(w_perp[0] ** 2 + w_perp[1] ** 2 + w_perp[2] ** 2)
+    cam = camera_centre(pm).tolist() if camera_m is None else camera_m
+    return _silhouette_offset(_rows(pm), cam, centre_m, axis, radius_m)
+
+
+def _silhouette_offset(pl: _Rows, cam: Sequence[float], centre_m: Sequence[float],
+                       axis: Sequence[float], radius_m: float) -> tuple[float, float]:
+    """Return silhouette_offset_px for P as plain-float rows and its centre."""
+    # Plain floats: this runs a few times a pair, and small numpy calls cost ~10 us each.
+    x = (float(centre_m[0]), float(centre_m[1]), float(centre_m[2]))
+    a0, a1, a2 = float(axis[0]), float(axis[1]), float(axis[2])
+    n_a = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    a = (a0 / n_a, a1 / n_a, a2 / n_a)
+    w0, w1, w2 = cam[0] - x[0], cam[1] - x[1], cam[2] - x[2]
+    wa = w0 * a[0] + w1 * a[1] + w2 * a[2]
+    p0, p1, p2 = w0 - wa * a[0], w1 - wa * a[1], w2 - wa * a[2]
+    dist = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
     if not dist > radius_m:
         return (0.0, 0.0)
-    e1 = [c / dist for c in w_perp]
+    e1 = (p0 / dist, p1 / dist, p2 / dist)
     e2 = _cross(a, e1)
     cos_t = radius_m / dist
     sin_t = math.sqrt(1.0 - cos_t * cos_t)
@@ -418,7 +451,9 @@ def silhouette_offset_px(p: ArrayLike, centre_m: Sequence[float], axis: Sequence
     nu, nv = axis_line[0] / n_line, axis_line[1] / n_line
     ts = []
     for sign in (1.0, -1.0):
-        g = [x[i] + radius_m * (cos_t * e1[i] + sign * sin_t * e2[i]) for i in range(3)]
+        g = (x[0] + radius_m * (cos_t * e1[0] + sign * sin_t * e2[0]),
+             x[1] + radius_m * (cos_t * e1[1] + sign * sin_t * e2[1]),
+             x[2] + radius_m * (cos_t * e1[2] + sign * sin_t * e2[2]))
         outline = _cross(_apply(pl, g, 1.0), vanishing)
         across = outline[0] * nu + outline[1] * nv
         if across == 0.0:
@@ -443,14 +478,14 @@ def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
     radius = config.band_radius_m
     if not radius:
         return band
-    eyes = ((cams.p_left, cams.centre_left_m, left), (cams.p_right, cams.centre_right_m, right))
+    eyes = ((cams.rows_left, cams.centre_left_m, left),
+            (cams.rows_right, cams.centre_right_m, right))
     for _ in range(config.silhouette_passes):
         views = []
-        for p, cam, view in eyes:
-            off = silhouette_offset_px(p, band.xyz_m, band.axis, radius, cam)
-            views.append(BandView((view.centre_px[0] - float(off[0]),
-                                   view.centre_px[1] - float(off[1])), view.direction,
-                                  view.caps_px))
+        for rows, cam, view in eyes:
+            off = _silhouette_offset(rows, cam, band.xyz_m, band.axis, radius)
+            views.append(BandView((view.centre_px[0] - off[0], view.centre_px[1] - off[1]),
+                                  view.direction, view.caps_px))
         previous = band.xyz_m
         band = _triangulate_axis_images(cams, views[0], views[1], config)
         if math.dist(previous, band.xyz_m) < 1e-11:
@@ -458,61 +493,76 @@ def triangulate_band(cams: StereoCameras, left: BandView, right: BandView,
     return band
 
 
+def _plane_normal(rows: _Rows, view: BandView) -> tuple[float, float, float]:
+    """Return the normal of the plane through a camera's centre and a view's line: (P^T l)[:3]."""
+    u, v = float(view.centre_px[0]), float(view.centre_px[1])
+    du, dv = float(view.direction[0]), float(view.direction[1])
+    # image_line: (u, v, 1) x (u + du, v + dv, 1)
+    l0, l1, l2 = -dv, du, u * dv - v * du
+    r0, r1, r2 = rows[0], rows[1], rows[2]
+    return (r0[0] * l0 + r1[0] * l1 + r2[0] * l2, r0[1] * l0 + r1[1] * l1 + r2[1] * l2,
+            r0[2] * l0 + r1[2] * l1 + r2[2] * l2)
+
+
+def _unit(x: Sequence[float]) -> tuple[float, float, float] | None:
+    """Return x / |x| (None for a zero vector)."""
+    n = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    return (x[0] / n, x[1] / n, x[2] / n) if n > 0.0 else None
+
+
 def _triangulate_axis_images(cams: StereoCameras, left: BandView, right: BandView,
                              config: StereoConfig) -> StereoBand:
     """Triangulate two views whose centres are the images of the band's axis centre."""
+    # Plain floats throughout: every quantity is a 2- or 3-vector, and a numpy call on one
+    # costs more than its arithmetic (this ran 0.09 ms a pair with numpy, 0.02 ms without).
     theta = _epipolar_angle_deg(left.direction)
     sin_t = math.sin(math.radians(theta))
-    u_l, v_l = left.centre_px
+    u_l, v_l = float(left.centre_px[0]), float(left.centre_px[1])
     # The points' disparity, and the lines' at the left centre's row.
-    d_point = float(u_l - right.centre_px[0])
+    d_point = u_l - float(right.centre_px[0])
     weights = [1.0 / config.point_sigma_px ** 2]
     values = [d_point]
     u_line = _line_u_at_row(right, v_l)
     if u_line is not None and sin_t > 0.0:
         weights.append((sin_t / config.line_sigma_px) ** 2)
-        values.append(float(u_l - u_line))
-    # Plain floats (two terms): numpy's dot and sum cost more than the arithmetic here.
+        values.append(u_l - u_line)
     disparity = sum(w * x for w, x in zip(weights, values)) / sum(weights)
     depth = cams.depth_m(disparity)
     if not math.isfinite(depth):
         raise ValueError(f"disparity {disparity:.3f} px is not beyond the pair's offset "
                          f'({cams.disparity_offset_px():.3f} px): no depth')
-    centre = cams.left_ray_point(left.centre_px, depth)
+    centre = cams.left_ray_xyz(u_l, v_l, depth)
     from_ends = theta < config.min_epipolar_angle_deg
     axis = None
     if not from_ends:
-        # The planes' normals' cross product is the axis's direction (plane_intersection's
+        # The planes' normals' cross product is the axis's direction (the planes' common
         # point is not needed: the centre is on the left ray already).
-        na = line_plane(cams.p_left, image_line(left.centre_px, left.direction))[:3]
-        nb = line_plane(cams.p_right, image_line(right.centre_px, right.direction))[:3]
-        d = np.array([na[1] * nb[2] - na[2] * nb[1], na[2] * nb[0] - na[0] * nb[2],
-                      na[0] * nb[1] - na[1] * nb[0]])
-        n = math.sqrt(float(d @ d))
-        if n > 0.0:
-            axis = d / n
-        else:
-            from_ends = True
+        axis = _unit(_cross(_plane_normal(cams.rows_left, left),
+                            _plane_normal(cams.rows_right, right)))
+        from_ends = axis is None
     if axis is None and left.caps_px is not None and right.caps_px is not None:
         ends = []
         for cl, cr in zip(left.caps_px, right.caps_px):
-            z = cams.depth_m(float(cl[0] - cr[0]))
+            z = cams.depth_m(float(cl[0]) - float(cr[0]))
             if math.isfinite(z):
-                ends.append(cams.left_ray_point(cl, z))
-        if len(ends) == 2 and np.linalg.norm(ends[1] - ends[0]) > 0.0:
-            axis = (ends[1] - ends[0]) / np.linalg.norm(ends[1] - ends[0])
+                ends.append(cams.left_ray_xyz(cl[0], cl[1], z))
+        if len(ends) == 2:
+            axis = _unit([ends[1][i] - ends[0][i] for i in range(3)])
     if axis is None:
         # No end points: the left line's direction at constant depth (tilt unknown).
-        step = cams.left_ray_point((u_l + left.direction[0], v_l + left.direction[1]), depth)
-        axis = (step - centre) / np.linalg.norm(step - centre)
+        step = cams.left_ray_xyz(u_l + float(left.direction[0]), v_l + float(left.direction[1]),
+                                 depth)
+        axis = _unit([step[i] - centre[i] for i in range(3)])
+        if axis is None:
+            raise ValueError('the left view has no direction')
     # Toward the tip: the axis's image in the left eye goes the left direction's way.
-    img = cams.project('left', centre + 1e-3 * depth * axis) - np.array([u_l, v_l])
-    if float(img @ np.asarray(left.direction, dtype=np.float64)) < 0.0:
-        axis = -axis
-    return StereoBand(xyz_m=(float(centre[0]), float(centre[1]), float(centre[2])),
-                      axis=(float(axis[0]), float(axis[1]), float(axis[2])),
-                      disparity_px=disparity, epipolar_angle_deg=theta,
-                      axis_from_ends=from_ends)
+    ahead = _apply(cams.rows_left, [centre[i] + 1e-3 * depth * axis[i] for i in range(3)], 1.0)
+    du = ahead[0] / ahead[2] - u_l
+    dv = ahead[1] / ahead[2] - v_l
+    if du * float(left.direction[0]) + dv * float(left.direction[1]) < 0.0:
+        axis = (-axis[0], -axis[1], -axis[2])
+    return StereoBand(xyz_m=centre, axis=axis, disparity_px=disparity,
+                      epipolar_angle_deg=theta, axis_from_ends=from_ends)
 
 
 def axis_to_quat_wxyz(axis: Sequence[float]) -> tuple[float, float, float, float]:
@@ -534,4 +584,30 @@ def axis_to_quat_wxyz(axis: Sequence[float]) -> tuple[float, float, float, float
     else:
         y0, y1, y2 = -x1 / ny, x0 / ny, 0.0
     z0, z1, z2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-    return matrix_to_quat_wxyz(((x0, y0, z0), (x1, y1, z1), (x2, y2, z2)))
+    return _quat_wxyz(((x0, y0, z0), (x1, y1, z1), (x2, y2, z2)))
+
+
+def _quat_wxyz(m: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
+    """Return image_geometry.matrix_to_quat_wxyz of a rotation as plain floats (w >= 0)."""
+    # The same branches as matrix_to_quat_wxyz, which costs ~15 us a pair on a numpy array.
+    trace = m[0][0] + m[1][1] + m[2][2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = (0.25 * s, (m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s,
+             (m[1][0] - m[0][1]) / s)
+    elif m[0][0] > m[1][1] and m[0][0] > m[2][2]:
+        s = 2.0 * math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2])
+        q = ((m[2][1] - m[1][2]) / s, 0.25 * s, (m[0][1] + m[1][0]) / s,
+             (m[0][2] + m[2][0]) / s)
+    elif m[1][1] > m[2][2]:
+        s = 2.0 * math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2])
+        q = ((m[0][2] - m[2][0]) / s, (m[0][1] + m[1][0]) / s, 0.25 * s,
+             (m[1][2] + m[2][1]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1])
+        q = ((m[1][0] - m[0][1]) / s, (m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s,
+             0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
+        n = -n
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)

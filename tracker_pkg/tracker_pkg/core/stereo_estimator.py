@@ -67,7 +67,8 @@ def right_tracker(config: TrackerConfig) -> Tracker:
 def _view(tracker: Tracker, r: TrackResult) -> BandView:
     """Return a TrackResult's band in its ideal image."""
     pts = [r.centroid_px, *(r.caps_px or ())]
-    ideal = tracker.undistort_px(pts) if tracker.distorted else np.asarray(pts, dtype=float)
+    # Undistorted: an array; else the points as they are (numpy on three points costs more).
+    ideal = tracker.undistort_px(pts) if tracker.distorted else pts
     caps = None
     if r.caps_px is not None:
         caps = ((float(ideal[1][0]), float(ideal[1][1])), (float(ideal[2][0]),
@@ -91,7 +92,7 @@ class StereoEstimator:
         self.max_row_error_px = float(max_row_error_px)
         self.cameras: StereoCameras | None = None
         self._depth_m: float | None = None
-        self._axis: NDArray[np.float64] | None = None
+        self._axis: tuple[float, float, float] | None = None
         self._disparity_px: float | None = None
         self.triangulated = 0
         self.rejected = 0
@@ -152,7 +153,7 @@ class StereoEstimator:
         if band is not None:
             self.triangulated += 1
             self._depth_m = band.xyz_m[2]
-            self._axis = np.asarray(band.axis)
+            self._axis = band.axis
             self._disparity_px = band.disparity_px
             return StereoEstimate(e, r, band, band.xyz_m, axis_to_quat_wxyz(band.axis),
                                   band.axis, SOURCE_STEREO)
@@ -179,6 +180,6 @@ class StereoEstimator:
     def _last_axis(self, e: Estimate) -> tuple[float, float, float]:
         """Return the last stereo axis, else the in-plane direction of the left image's angle."""
         if self._axis is not None:
-            return (float(self._axis[0]), float(self._axis[1]), float(self._axis[2]))
+            return self._axis
         dx, dy = angle_deg_to_direction(e.pose_uv_angle[2])
         return (float(dx), float(dy), 0.0)
