@@ -10,8 +10,11 @@ body found in the same frame (the other passes in front of it), it is reported l
 pose) at once instead of coasting on a prediction for a band that is hidden.
 
 The frame is converted to HSV once for all instruments (`FrameHsv`): the regions the trackers
-will search first are converted together (one union box where they overlap, the full frame
-when any tracker searches it), and every later request is a view of what was converted.
+will search first are converted together (one bounding box where they overlap, unless it holds
+more pixels than they do; the full frame when any tracker searches it), and every later
+request is a view of what was converted. Each found band's body line (`Body`: its centre,
+direction and size as plain floats) is computed once a frame and serves every occlusion test
+of the others (a few points each: plain floats cost less than numpy arrays there).
 
 With one instrument `InstrumentSet.step` is exactly `Estimator.step` (no shared frame, no
 occlusion rule): the one-instrument behaviour and speed are those of the Estimator alone.
@@ -84,6 +87,14 @@ def _union(a: Box, b: Box) -> Box:
     return (min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3]))
 
 
+def _area(a: Box) -> int:
+    return (a[2] - a[0]) * (a[3] - a[1])
+
+
+def _within(a: Box, b: Box) -> bool:
+    return b[0] <= a[0] and b[1] <= a[1] and a[2] <= b[2] and a[3] <= b[3]
+
+
 def _overlap(a: Box, b: Box) -> bool:
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
@@ -133,15 +144,25 @@ class FrameHsv:
         return hsv
 
     def prepare(self, regions: Sequence[Box | None]) -> None:
-        """Convert the regions trackers will search (None: the full frame), overlaps once."""
+        """
+        Convert the regions trackers will search (None: the full frame), overlaps once.
+
+        Overlapping regions are converted as their bounding box when it holds fewer pixels
+        than they do together, else each on its own (two windows touching at a corner: their
+        bounding box would be up to twice their pixels).
+        """
         if not regions:
             return
         if any(r is None for r in regions):
             self._convert((0, 0, self.width, self.height))
             return
-        for box in merge_boxes([r for r in regions if r is not None]):
-            if not self._find(box):
-                self._convert(box)
+        boxes = [r for r in regions if r is not None]
+        for union in merge_boxes(boxes):
+            members = [b for b in boxes if _within(b, union)]
+            parts = members if _area(union) > sum(_area(b) for b in members) else [union]
+            for box in parts:
+                if self._find(box) is None:
+                    self._convert(box)
 
     def _find(self, box: Box) -> NDArray[np.uint8] | None:
         x0, y0, x1, y1 = box
@@ -217,7 +238,43 @@ def _band_size_px(raw: TrackResult) -> tuple[float, float] | None:
     return max(e1, e2), min(e1, e2)
 
 
-def body_contains(raw: TrackResult, points_px: NDArray[np.float64] | Sequence[float],
+@dataclass(frozen=True)
+class Body:
+    """A found instrument's body line: its band's centre, direction and size, plain floats."""
+
+    cx: float
+    cy: float
+    dx: float
+    dy: float
+    length_px: float
+    width_px: float
+
+    def contains(self, points_px: Sequence[tuple[float, float]], half_widths: float,
+                 tip_lengths: float) -> bool:
+        """Return whether any point lies on the body (see body_contains)."""
+        ahead, across_max = tip_lengths * self.length_px, half_widths * self.width_px
+        cx, cy, dx, dy = self.cx, self.cy, self.dx, self.dy
+        # Plain floats: a few points cost less than the numpy arrays that would hold them.
+        for x, y in points_px:
+            px, py = x - cx, y - cy
+            if px * dx + py * dy <= ahead and abs(py * dx - px * dy) <= across_max:
+                return True
+        return False
+
+
+def body_of(raw: TrackResult) -> Body | None:
+    """Return a found band's body line (None: not found, or no axis or rectangle)."""
+    if not raw.found or raw.band_centroid_px is None or raw.direction is None:
+        return None
+    size = _band_size_px(raw)
+    if size is None:
+        return None
+    return Body(float(raw.band_centroid_px[0]), float(raw.band_centroid_px[1]),
+                float(raw.direction[0]), float(raw.direction[1]), size[0], size[1])
+
+
+def body_contains(raw: TrackResult | Body | None,
+                  points_px: NDArray[np.float64] | Sequence[float],
                   half_widths: float = OcclusionConfig.hidden_half_widths,
                   tip_lengths: float = OcclusionConfig.tip_lengths) -> bool:
     """
@@ -226,22 +283,16 @@ def body_contains(raw: TrackResult, points_px: NDArray[np.float64] | Sequence[fl
     The body: the strip along the band's axis, half_widths band widths either side, from the
     image border behind the band (the shaft) to tip_lengths band lengths ahead of its centre.
     """
-    if not raw.found or raw.band_centroid_px is None or raw.direction is None:
+    body = raw if isinstance(raw, Body) or raw is None else body_of(raw)
+    if body is None:
         return False
-    size = _band_size_px(raw)
-    if size is None:
-        return False
-    length_px, width_px = size
-    p = np.asarray(points_px, dtype=np.float64).reshape(-1, 2) - np.asarray(
-        raw.band_centroid_px, dtype=np.float64)
-    dx, dy = raw.direction
-    along = p[:, 0] * dx + p[:, 1] * dy
-    across = np.abs(-p[:, 0] * dy + p[:, 1] * dx)
-    return bool(np.any((along <= tip_lengths * length_px) & (across <= half_widths * width_px)))
+    points = np.asarray(points_px, dtype=np.float64).reshape(-1, 2).tolist()
+    return body.contains(points, half_widths, tip_lengths)
 
 
-def body_mask(raws: Sequence[TrackResult], box: Box, half_widths: float, margin_px: float,
-              tip_lengths: float = OcclusionConfig.tip_lengths) -> NDArray[np.uint8] | None:
+def body_mask(raws: Sequence[TrackResult | Body], box: Box, half_widths: float,
+              margin_px: float, tip_lengths: float = OcclusionConfig.tip_lengths
+              ) -> NDArray[np.uint8] | None:
     """
     Return the mask (255) of a window's pixels on the found instruments' bodies (None: none).
 
@@ -252,15 +303,13 @@ def body_mask(raws: Sequence[TrackResult], box: Box, half_widths: float, margin_
     x0, y0, x1, y1 = box
     mask: NDArray[np.uint8] | None = None
     for raw in raws:
-        size = _band_size_px(raw)
-        if not raw.found or size is None or raw.band_centroid_px is None \
-                or raw.direction is None:
+        body = raw if isinstance(raw, Body) else body_of(raw)
+        if body is None:
             continue
-        length_px, width_px = size
-        cx, cy = raw.band_centroid_px[0] - x0, raw.band_centroid_px[1] - y0
-        dx, dy = raw.direction
-        ahead, behind = tip_lengths * length_px, 4096.0
-        thickness = max(1, int(round(2.0 * (half_widths * width_px + margin_px))))
+        cx, cy = body.cx - x0, body.cy - y0
+        dx, dy = body.dx, body.dy
+        ahead, behind = tip_lengths * body.length_px, 4096.0
+        thickness = max(1, int(round(2.0 * (half_widths * body.width_px + margin_px))))
         if mask is None:
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.line(mask, (int(round(cx + ahead * dx)), int(round(cy + ahead * dy))),
@@ -272,7 +321,7 @@ def body_mask(raws: Sequence[TrackResult], box: Box, half_widths: float, margin_
 
 def shaft_side_cue(rgb: NDArray[np.uint8], centre_px: tuple[float, float],
                    axis: tuple[float, float], extent_px: tuple[float, float], width_px: float,
-                   others: Sequence[TrackResult] = (),
+                   others: Sequence[TrackResult | Body] = (),
                    config: OcclusionConfig = OcclusionConfig(), s_max: int = 40,
                    v_min: int = 70, contrast: float = 255.0) -> float:
     """
@@ -288,15 +337,16 @@ def shaft_side_cue(rgb: NDArray[np.uint8], centre_px: tuple[float, float],
     h, w = rgb.shape[:2]
     gap = 0.15 * width_px + 1.0
     probe = max(config.entry_probe_widths * width_px, 6.0)
+    bodies = [b for b in (r if isinstance(r, Body) else body_of(r) for r in others)
+              if b is not None]
     fractions = []
     for sign, end in ((1.0, extent_px[1]), (-1.0, extent_px[0])):
         s = sign * np.linspace(abs(end) + gap, abs(end) + gap + probe, 12)
         xs = centre_px[0] + s * axis[0]
         ys = centre_px[1] + s * axis[1]
         keep = (xs >= 0) & (xs <= w - 1) & (ys >= 0) & (ys <= h - 1)
-        pts = np.stack([xs[keep], ys[keep]], axis=1)
-        if any(body_contains(r, pts, config.hidden_half_widths, config.tip_lengths)
-               for r in others if r.found):
+        pts = np.stack([xs[keep], ys[keep]], axis=1).tolist()
+        if any(b.contains(pts, config.hidden_half_widths, config.tip_lengths) for b in bodies):
             return math.nan
         if int(keep.sum()) < 3:
             fractions.append(math.nan)
@@ -361,6 +411,8 @@ class InstrumentSet:
         # others' tip-side cues (it moves a few pixels a frame, and its shaft stays in view
         # while its band is hidden), for up to occlusion.body_memory_frames.
         self._last_found: list[tuple[int, TrackResult] | None] = [None] * len(self.estimators)
+        # Their body lines (body_of), computed once per found band.
+        self._last_body: list[Body | None] = [None] * len(self.estimators)
         # Each instrument's axes as lines l (l . p = 0), summed as l l^T: its pivot.
         self._pivot_lines = [np.zeros((3, 3)) for _ in self.estimators]
         self._pivot_frames = [0] * len(self.estimators)
@@ -370,7 +422,7 @@ class InstrumentSet:
         """Return the number of instruments."""
         return len(self.estimators)
 
-    def _veto(self, others: Sequence[TrackResult], probe_widths: float) -> CueVeto | None:
+    def _veto(self, others: Sequence[Body], probe_widths: float) -> CueVeto | None:
         """
         Return a tip-cue veto: True when a band's tip-side probes lie on another's body.
 
@@ -378,7 +430,7 @@ class InstrumentSet:
         shaft); where another instrument lies there its shaft or wrist is measured instead,
         and the direction keeps its continuity rather than flip on that.
         """
-        found = [r for r in others if r.found]
+        found = list(others)
         if not found:
             return None
         c = self.occlusion
@@ -387,34 +439,34 @@ class InstrumentSet:
                  extent: tuple[float, float], width_px: float) -> bool:
             gap = 0.15 * width_px + 1.0
             probe = max(probe_widths * width_px, 3.0)
-            s = np.concatenate([np.linspace(extent[1] + gap, extent[1] + gap + probe, 5),
-                                np.linspace(extent[0] - gap, extent[0] - gap - probe, 5)])
-            points = np.stack([centre[0] + s * axis[0], centre[1] + s * axis[1]], axis=1)
-            return any(body_contains(r, points, c.touch_half_widths, c.tip_lengths)
-                       for r in found)
+            # 5 probes beyond each end (np.linspace's), as plain floats.
+            s = [extent[1] + gap + probe * k / 4.0 for k in range(5)] \
+                + [extent[0] - gap - probe * k / 4.0 for k in range(5)]
+            points = [(centre[0] + t * axis[0], centre[1] + t * axis[1]) for t in s]
+            return any(b.contains(points, c.touch_half_widths, c.tip_lengths) for b in found)
         return veto
 
-    def _bodies(self, i: int, raws: Sequence[TrackResult]) -> list[TrackResult]:
-        """Return the other instruments' bands for instrument i: this frame's, else recent."""
+    def _bodies(self, i: int, bodies: Sequence[Body | None]) -> list[Body]:
+        """Return the other instruments' bodies for instrument i: this frame's, else recent."""
         out = []
         for j, last in enumerate(self._last_found):
             if j == i:
                 continue
-            if j < len(raws) and raws[j].found:
-                out.append(raws[j])
-            elif last is not None and \
+            if j < len(bodies) and bodies[j] is not None:
+                out.append(bodies[j])
+            elif last is not None and self._last_body[j] is not None and \
                     self._frame - last[0] <= self.occlusion.shaft_memory_frames:
-                out.append(last[1])
+                out.append(self._last_body[j])
         return out
 
-    def _shaft_exclude(self, bodies: Sequence[TrackResult]) -> ShaftExclude:
+    def _shaft_exclude(self, bodies: Sequence[Body]) -> ShaftExclude:
         """
         Return the shaft fit's mask of the other instruments' bodies.
 
         Set even when no other is found: with it the tracker also refuses a shaft fit far off
         its band's own axis (an other's shaft that no mask covered).
         """
-        found = [r for r in bodies if r.found]
+        found = list(bodies)
         c = self.occlusion
 
         def exclude(box: Box) -> NDArray[np.uint8] | None:
@@ -423,10 +475,10 @@ class InstrumentSet:
             return body_mask(found, box, c.shaft_half_widths, c.shaft_margin_px, c.tip_lengths)
         return exclude
 
-    def _fallback(self, i: int, bodies: Sequence[TrackResult]) -> DirectionFallback:
+    def _fallback(self, i: int, bodies: Sequence[Body]) -> DirectionFallback:
         """Return instrument i's direction rule for a band no history or tip cue decides."""
         tracker = self.estimators[i].tracker
-        found = [r for r in bodies if r.found]
+        found = list(bodies)
         c = self.occlusion
 
         contrast = 2.0 * tracker.config.tip_min_contrast
@@ -468,9 +520,11 @@ class InstrumentSet:
             return None
         lines = self._pivot_lines[i] / self._pivot_frames[i]
         # The lines' normals: their spread of directions (RMS about the mean, as a sine); axes
-        # that all point one way meet nowhere in particular.
-        spread = np.linalg.eigvalsh(lines[:2, :2])
-        if spread[0] < math.sin(math.radians(c.pivot_min_spread_deg)) ** 2 * spread.sum():
+        # that all point one way meet nowhere in particular. (The 2x2's smaller eigenvalue in
+        # closed form.)
+        a, b, d = float(lines[0, 0]), float(lines[0, 1]), float(lines[1, 1])
+        smaller = 0.5 * (a + d) - math.hypot(0.5 * (a - d), b)
+        if smaller < math.sin(math.radians(c.pivot_min_spread_deg)) ** 2 * (a + d):
             return None
         values, vectors = np.linalg.eigh(lines)
         if values[0] > c.pivot_max_ratio * values[1]:
@@ -530,7 +584,8 @@ class InstrumentSet:
         share_i = self._share(i, raw_i)
         return share_i < self.occlusion.whole_share and share_i < self._share(j, raw_j)
 
-    def _occluder(self, i: int, raws: Sequence[TrackResult]) -> str:
+    def _occluder(self, i: int, raws: Sequence[TrackResult], bodies: Sequence[Body | None]
+                  ) -> str:
         """Return the name of a found instrument in front of found band i (empty: none)."""
         raw = raws[i]
         # A whole band is hidden nowhere (the common case: no geometry to test).
@@ -540,8 +595,11 @@ class InstrumentSet:
         if points is None:
             return ''
         c = self.occlusion
+        listed = points.tolist()
         for j, other in enumerate(raws):
-            if j != i and body_contains(other, points, c.touch_half_widths, c.tip_lengths) \
+            body = bodies[j]
+            if j != i and body is not None \
+                    and body.contains(listed, c.touch_half_widths, c.tip_lengths) \
                     and self._behind(i, raw, j, other):
                 return self.names[j]
         return ''
@@ -558,32 +616,37 @@ class InstrumentSet:
         self._frame += 1
         memory = self.occlusion.body_memory_frames
         for i, e in enumerate(self.estimators):
-            others = [last[1] for j, last in enumerate(self._last_found)
-                      if j != i and last is not None and self._frame - last[0] <= memory]
+            others = [self._last_body[j] for j, last in enumerate(self._last_found)
+                      if j != i and last is not None and self._frame - last[0] <= memory
+                      and self._last_body[j] is not None]
             e.tracker.cue_veto = self._veto(others, e.tracker.config.tip_probe_widths)
         raws: list[TrackResult] = []
+        bodies: list[Body | None] = []
         for i, e in enumerate(self.estimators):
-            bodies = self._bodies(i, raws)
-            e.tracker.shaft_exclude = self._shaft_exclude(bodies)
-            e.tracker.direction_fallback = self._fallback(i, bodies)
+            near = self._bodies(i, bodies)
+            e.tracker.shaft_exclude = self._shaft_exclude(near)
+            e.tracker.direction_fallback = self._fallback(i, near)
             e.tracker.shaft_hold = self._hold(i)
             raws.append(e.tracker.track(rgb, hsv))
+            bodies.append(body_of(raws[-1]))
         for i, raw in enumerate(raws):
             if raw.found:
                 self._last_found[i] = (self._frame, raw)
+                self._last_body[i] = bodies[i]
                 self._learn_pivot(i, raw)
         self.last_hsv_conversions = hsv.conversions
         out = []
         for i, (e, raw) in enumerate(zip(self.estimators, raws)):
-            front = self._occluder(i, raws)
+            front = self._occluder(i, raws, bodies)
             out.append(e.update(t_ns, rgb, raw, f'{front} in front of it' if front else ''))
         c = self.occlusion
         for i, est in enumerate(out):
             if est.status != PREDICTED or est.raw.found or est.pose_uv_angle is None:
                 continue
-            point = est.pose_uv_angle[:2]
-            for j, other in enumerate(raws):
-                if j != i and body_contains(other, point, c.hidden_half_widths, c.tip_lengths):
+            point = [tuple(est.pose_uv_angle[:2])]
+            for j, body in enumerate(bodies):
+                if j != i and body is not None \
+                        and body.contains(point, c.hidden_half_widths, c.tip_lengths):
                     out[i] = self.estimators[i].drop_track(
                         est, f'hidden: {self.names[j]} in front of the predicted band')
                     break
@@ -594,6 +657,7 @@ class InstrumentSet:
         for e in self.estimators:
             e.reset()
         self._last_found = [None] * len(self.estimators)
+        self._last_body = [None] * len(self.estimators)
         self._pivot_lines = [np.zeros((3, 3)) for _ in self.estimators]
         self._pivot_frames = [0] * len(self.estimators)
 
@@ -603,7 +667,7 @@ def lost_in_most_frames(lost_by: dict[str, int], processed: int) -> list[str]:
     return [name for name, lost in lost_by.items() if processed > 0 and lost > 0.5 * processed]
 
 
-__all__ = ['band_hsv_for_rgb', 'band_points_px', 'body_contains', 'body_mask',
+__all__ = ['band_hsv_for_rgb', 'band_points_px', 'Body', 'body_contains', 'body_mask', 'body_of',
            'check_distinct_colours', 'FrameHsv', 'hsv_ranges_overlap', 'InstrumentEstimate',
            'InstrumentSet', 'lost_in_most_frames', 'merge_boxes', 'OcclusionConfig',
            'shaft_side_cue']
