@@ -89,3 +89,32 @@ def test_band_pixel_moments_give_the_band_points_axis():
         m = cv2.moments(comp, binaryImage=True)
         got = principal_axis(m['mu20'], m['mu11'], m['mu02'])
         assert abs(abs(got[0] * want[0] + got[1] * want[1]) - 1.0) < 1e-9
+
+
+def _drawn_mask(body: Body, box: tuple[int, int, int, int], half_widths: float,
+                margin_px: float, tip_lengths: float = 2.5) -> np.ndarray | None:
+    """Return the strip drawn into the window whatever its place (None: nothing there)."""
+    x0, y0, x1, y1 = box
+    cx, cy = body.cx - x0, body.cy - y0
+    ahead = tip_lengths * body.length_px
+    thickness = max(1, int(round(2.0 * (half_widths * body.width_px + margin_px))))
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.line(mask, (int(round(cx + ahead * body.dx)), int(round(cy + ahead * body.dy))),
+             (int(round(cx - 4096.0 * body.dx)), int(round(cy - 4096.0 * body.dy))), 255,
+             thickness)
+    return mask if mask.any() else None
+
+
+def test_body_mask_skips_only_windows_the_strip_misses():
+    rng = np.random.default_rng(11)
+    empty = 0
+    for _ in range(3000):
+        body = body_of(_band(rng))
+        x0, y0 = int(rng.integers(0, 600)), int(rng.integers(0, 440))
+        box = (x0, y0, x0 + int(rng.integers(3, 120)), y0 + int(rng.integers(3, 120)))
+        want = _drawn_mask(body, box, 1.0, 3.0)
+        got = body_mask([body], box, 1.0, 3.0)
+        assert (got is None) == (want is None)
+        assert got is None or np.array_equal(got, want)
+        empty += want is None
+    assert 1000 < empty < 2900   # both cases are exercised (measured: 2500 of 3000)

@@ -14,7 +14,8 @@ will search first are converted together (one bounding box where they overlap, u
 more pixels than they do; the full frame when any tracker searches it), and every later
 request is a view of what was converted. Each found band's body line (`Body`: its centre,
 direction and size as plain floats) is computed once a frame and serves every occlusion test
-of the others (a few points each: plain floats cost less than numpy arrays there).
+of the others (a few points each: plain floats cost less than numpy arrays there); a body
+strip that misses a shaft window is not drawn there.
 
 With one instrument `InstrumentSet.step` is exactly `Estimator.step` (no shared frame, no
 occlusion rule): the one-instrument behaviour and speed are those of the Estimator alone.
@@ -310,6 +311,16 @@ def body_mask(raws: Sequence[TrackResult | Body], box: Box, half_widths: float,
         dx, dy = body.dx, body.dy
         ahead, behind = tip_lengths * body.length_px, 4096.0
         thickness = max(1, int(round(2.0 * (half_widths * body.width_px + margin_px))))
+        # A strip that misses the window draws nothing there: skip it (the common case of
+        # two instruments apart). The reach allows for the line's caps and its endpoints'
+        # rounding, so that nothing the drawing would mark is skipped.
+        reach = 0.5 * thickness + 3.0
+        corners = ((-cx, -cy), (x1 - x0 - cx, -cy), (-cx, y1 - y0 - cy),
+                   (x1 - x0 - cx, y1 - y0 - cy))
+        across = [py * dx - px * dy for px, py in corners]
+        if min(across) > reach or max(across) < -reach \
+                or min(px * dx + py * dy for px, py in corners) > ahead + reach:
+            continue
         if mask is None:
             mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
         cv2.line(mask, (int(round(cx + ahead * dx)), int(round(cy + ahead * dy))),
