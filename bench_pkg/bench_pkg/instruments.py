@@ -5,7 +5,7 @@ The same frames (two bands: rendered by the simulator's bimanual_suture scenario
 render here, synthetic otherwise) are tracked with the instruments [PSM1] and [PSM1, PSM2]:
 each frame's `InstrumentSet.step` timed in the thread's CPU time (on the shared 2-core
 machine the wall clock also counts the other processes' turns: at a load average of 10 its
-ratio varied from 2.4 to 7.5 between runs, the CPU time's from 1.83 to 1.89), single thread,
+ratio varied from 2.4 to 7.5 between runs, the CPU time's by a few per cent), single thread,
 one and two instrument passes interleaved and the best median of each kept. Target: two at
 most 1.6 times one.
 """
