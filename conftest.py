@@ -2,6 +2,7 @@
 import itertools
 import os
 from pathlib import Path
+import signal
 from typing import Iterator
 
 import pytest
@@ -9,6 +10,13 @@ import pytest
 ROOT = Path(__file__).resolve().parent
 DDS_PROFILE = ROOT / 'validation_pkg' / 'config' / 'fastdds_profile.xml'
 _domain_counter = itertools.count()
+
+# A suite started in the background of a non-interactive shell (`run_tests &`, nohup) inherits
+# SIGINT ignored, and so would every node it starts: Python then never installs its handler
+# there, and the tests that interrupt a node see it ignore the Ctrl-C. A handler (unlike
+# SIG_IGN) is reset to the default by exec, so the children start as from a terminal.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _next_domain_id() -> int:

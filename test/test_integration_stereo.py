@@ -8,6 +8,7 @@ their own) and checks the 3D scores and the tracker's pairing counters.
 import json
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -67,13 +68,24 @@ def test_stereo_estimates_are_3d_in_the_left_frame(stereo_run):
     assert min(score['r2_percent'][k] for k in ('x', 'y', 'angle')) > 99.9
     with BagReader(out / 'bag') as reader:
         topics = reader.topics
-        assert topics[LEFT_IMAGE_TOPIC].message_count == topics[RIGHT_IMAGE_TOPIC].message_count
+        counts = {t: topics[t].message_count for t in (LEFT_IMAGE_TOPIC, RIGHT_IMAGE_TOPIC)}
         frames_ids = {deserialize_message(m.data, PoseStamped).header.frame_id
                       for m in reader.messages(topics=[TRACKER_POSE_TOPIC])}
         diags = [s for m in reader.messages(topics=[DIAGNOSTICS_TOPIC])
                  for s in deserialize_message(m.data, DiagnosticArray).status
                  if s.name.startswith('tracker_node')]
     assert frames_ids == {LEFT_OPTICAL_FRAME}
+    # Both eyes of every pair are published; an image the recorder did not record is one it
+    # reports (dropped in its queue, or lost in transport: best effort on a loaded machine
+    # lost 1 of 120 left images while both suites ran), never one missing in silence.
+    sim_log = (out / 'logs' / 'sim_node.log').read_text(errors='replace')
+    recorder_log = (out / 'logs' / 'recorder_node.log').read_text(errors='replace')
+    published = int(re.findall(r'published (\d+) frames', sim_log)[-1])
+    for topic, recorded in counts.items():
+        line = re.search(re.escape(topic) + r'\s+\d+\s+\(dropped (\d+), lost in transport (\d+)\)',
+                         recorder_log)
+        reported = int(line.group(1)) + int(line.group(2)) if line else 0
+        assert 0 <= published - recorded <= reported, (topic, published, recorded, reported)
     last = {kv.key: float(kv.value) for kv in diags[-1].values}
     # Images are unpaired only when their partner was lost in transport (measured: none), and
     # none come out of order on one host.

@@ -6,6 +6,7 @@ band colour included. `launch` is not installable from PyPI, so the launch file 
 against small stand-ins of the few launch classes it uses, which record what it asks for.
 """
 import importlib.util
+import os
 from pathlib import Path
 import sys
 import types
@@ -23,6 +24,12 @@ BLUE_BAND = [0.1, 0.2, 0.9]
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / 'validation_pkg' / 'launch' / 'pipeline.launch.py'
+
+
+def _own_domain() -> str:
+    # The test's own domain (root conftest): a fixed one is shared by parallel suites,
+    # and run_pipeline refuses a domain where another run is starting.
+    return os.environ['ROS_DOMAIN_ID']
 
 
 class _Recorded:
@@ -131,7 +138,7 @@ def _run_pipeline_specs(monkeypatch, tmp_path: Path, scenario: str) -> list:
 
     monkeypatch.setattr(pipeline_cli, 'Supervisor', fake_supervisor)
     code = pipeline_cli.main(['--scenario', scenario, '--out', str(tmp_path / 'run'),
-                              '--domain-id', '0', '--no-score', '--quiet'])
+                              '--domain-id', _own_domain(), '--no-score', '--quiet'])
     assert code == 1 and captured
     return captured
 
@@ -178,8 +185,9 @@ def test_method_and_tracker_params_reach_the_tracker_from_both(monkeypatch, tmp_
         raise _Captured('captured')
 
     monkeypatch.setattr(pipeline_cli, 'Supervisor', fake_supervisor)
-    assert pipeline_cli.main(['--out', str(tmp_path / 'run'), '--domain-id', '0', '--quiet',
-                              '--method', 'paper', '--tracker-params', str(params)]) == 1
+    assert pipeline_cli.main(['--out', str(tmp_path / 'run'), '--domain-id', _own_domain(),
+                              '--quiet', '--method', 'paper', '--tracker-params',
+                              str(params)]) == 1
     run = next(s for s in captured if s.name == 'tracker_node').overrides
     assert launched == run
     assert launched['method'] == 'paper' and launched['band_s_min'] == 120

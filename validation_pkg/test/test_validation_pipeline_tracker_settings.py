@@ -1,5 +1,6 @@
 """run_pipeline's tracker settings and the band-colour HSV derivation, checked before a start."""
 import colorsys
+import os
 from pathlib import Path
 
 from common_pkg.contract import DEFAULT_BAND_RGB
@@ -13,6 +14,12 @@ from validation_pkg.pipeline.graph import (parse_tracker_param, pipeline_nodes,
 import yaml
 
 RED = (0.8, 0.05, 0.05)
+
+
+def _own_domain() -> str:
+    # The test's own domain (root conftest): a fixed one is shared by parallel suites,
+    # and run_pipeline refuses a domain where another run is starting.
+    return os.environ['ROS_DOMAIN_ID']
 
 
 def _scenario(tmp_path: Path, band_rgb) -> str:
@@ -78,8 +85,8 @@ def test_run_pipeline_refuses_a_bad_setting_in_one_line_before_starting(
         monkeypatch, tmp_path: Path, capsys, argv, words):
     started = []
     monkeypatch.setattr(pipeline_cli, 'Supervisor', lambda *a, **k: started.append(a))
-    code = pipeline_cli.main(['--out', str(tmp_path / 'run'), '--domain-id', '0', '--quiet',
-                              *argv])
+    code = pipeline_cli.main(['--out', str(tmp_path / 'run'), '--domain-id', _own_domain(),
+                              '--quiet', *argv])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and not started
     assert len(err) == 1 and err[0].startswith('run_pipeline: error: ') and words in err[0]
