@@ -28,14 +28,19 @@ DELAYS_MS = tuple(range(0, 201, 5))
 REPEATS = 3
 
 
-def interrupt_at(node: str, delay_ms: int, out: Path) -> tuple[int, str]:
-    """Start a node as the supervisor does, SIGINT it after delay_ms; return code, stderr."""
+def interrupt_at(node: str, delay_ms: int, out: Path, *,
+                 as_supervisor: bool = True) -> tuple[int, str]:
+    """
+    Start a node, SIGINT it after delay_ms; return its exit code and stderr.
+
+    As the supervisor starts it (SIGINT blocked in the child), or as a shell would.
+    """
     args = [str(BIN / node), '--ros-args']
     if node == 'recorder_node':
         args += ['-p', f'output:={out}']
+    preexec = stop_when_parent_dies(os.getpid(), block_sigint=True) if as_supervisor else None
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=os.environ.copy(), start_new_session=True,
-                            preexec_fn=stop_when_parent_dies(os.getpid(), block_sigint=True))
+                            env=os.environ.copy(), start_new_session=True, preexec_fn=preexec)
     time.sleep(delay_ms / 1000.0)
     proc.send_signal(signal.SIGINT)
     try:
@@ -108,31 +113,14 @@ def test_a_program_that_is_not_a_node_gets_sigint_unblocked(tmp_path: Path) -> N
 DIRECT_DELAYS_MS = (0, 2, 5, 10, 15, 20, 30, 40, 50, 70)
 
 
-def interrupt_direct(node: str, delay_ms: int, out: Path) -> tuple[int, str]:
-    """Start a node's script as a shell would, SIGINT it after delay_ms; return code, stderr."""
-    args = [str(BIN / node), '--ros-args']
-    if node == 'recorder_node':
-        args += ['-p', f'output:={out}']
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env=os.environ.copy(), start_new_session=True)
-    time.sleep(delay_ms / 1000.0)
-    proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, err
-
-
 @pytest.mark.ros
 def test_sigint_early_in_a_node_started_from_a_shell_is_one_line_and_130(
         tmp_path: Path) -> None:
     wrong = []
     for node in NODES:
         for delay_ms in DIRECT_DELAYS_MS:
-            code, err = interrupt_direct(node, delay_ms, tmp_path / f'bag_{node}_{delay_ms}')
+            code, err = interrupt_at(node, delay_ms, tmp_path / f'bag_{node}_{delay_ms}',
+                                     as_supervisor=False)
             line = f'{node}: interrupted while starting'
             # Or, a signal sent before env has blocked it (the first ~1 ms): the default
             # action ends the process before any of it ran, silently (a shell says 130).

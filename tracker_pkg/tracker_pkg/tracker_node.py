@@ -234,14 +234,8 @@ class TrackerNode(Node):
             p.x, p.y, p.z = s.pose_xyz_m
             o = pose.pose.orientation
             o.w, o.x, o.y, o.z = s.pose_quat_wxyz
-            pose_pub, pose_cov_pub, _ = self._pubs[name]
-            pose_pub.publish(pose)
-            if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
-                cov = PoseWithCovarianceStamped()
-                cov.header = pose.header
-                _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
-                cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
-                pose_cov_pub.publish(cov)
+            self._pubs[name][0].publish(pose)
+            self._publish_pose_cov(name, pose.header, e)
             self.predicted += e.status == 'predicted'
         else:
             self.lost += 1
@@ -259,14 +253,18 @@ class TrackerNode(Node):
         pose.header.stamp = msg.header.stamp
         pose.header.frame_id = self.config.frame_id or msg.header.frame_id
         _fill_pose(pose.pose, e.pose_xyz_m, e.pose_uv_angle[2])
-        pose_pub, pose_cov_pub, _ = self._pubs[name]
-        pose_pub.publish(pose)
-        if e.covariance_6x6 is not None and e.filtered_xyz_m is not None:
-            cov = PoseWithCovarianceStamped()
-            cov.header = pose.header
-            _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
-            cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
-            pose_cov_pub.publish(cov)
+        self._pubs[name][0].publish(pose)
+        self._publish_pose_cov(name, pose.header, e)
+
+    def _publish_pose_cov(self, name: str, header: Any, e: Estimate) -> None:
+        """Publish the filtered pose with its covariance, when the filter gives one."""
+        if e.covariance_6x6 is None or e.filtered_xyz_m is None:
+            return
+        cov = PoseWithCovarianceStamped()
+        cov.header = header
+        _fill_pose(cov.pose.pose, e.filtered_xyz_m, e.filtered.angle_deg)
+        cov.pose.covariance = np.asarray(e.covariance_6x6, dtype=np.float64)
+        self._pubs[name][1].publish(cov)
 
     def _publish_status(self, name: str, e: Estimate, **stereo: Any) -> None:
         status = DiagnosticStatus()
