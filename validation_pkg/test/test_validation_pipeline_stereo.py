@@ -1,5 +1,8 @@
 """The pipeline's stereo wiring: the nodes' parameters and the graph a stereo scenario needs."""
 from common_pkg import contract
+import pytest
+from sim_pkg.model_files import scenario_path
+from validation_pkg.errors import PipelineError
 from validation_pkg.pipeline.graph import pipeline_nodes
 from validation_pkg.pipeline.monitor import PIPELINE_TOPICS, READY_SUBSCRIBERS, ready_subscribers
 from validation_pkg.recording.recorder import DEFAULT_TOPICS
@@ -37,3 +40,17 @@ def test_the_graph_waits_for_both_eyes_in_stereo_and_the_recorder_records_them()
                                                    contract.CAMERA_INFO_TOPIC)}
     assert set(STEREO_TOPICS) <= set(DEFAULT_TOPICS) and set(STEREO_TOPICS) <= set(
         PIPELINE_TOPICS)
+
+
+def test_a_stereo_scenario_with_two_arms_is_refused_before_any_node_starts(tmp_path):
+    # The stereo tracker tracks one instrument: the pipeline says so instead of starting the
+    # nodes for the tracker to exit 1.
+    text = scenario_path('bimanual_suture').read_text()
+    stereo = '  rate_hz: 30.0\n  stereo: {baseline_m: 0.0055}\n'
+    text = text.replace('  rate_hz: 30.0\n', stereo, 1)
+    assert 'stereo:' in text
+    path = tmp_path / 'stereo_bimanual.yaml'
+    path.write_text(text)
+    with pytest.raises(PipelineError, match='the stereo tracker tracks one instrument; the '
+                       'scenario has 2 \\(PSM1, PSM2\\)'):
+        pipeline_nodes(str(path))

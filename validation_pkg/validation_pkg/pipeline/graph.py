@@ -110,6 +110,11 @@ def pipeline_nodes(scenario: str = DEFAULT_SCENARIO, duration_s: float = 0.0,
         tracker setting is unknown or invalid.
     """
     tracker_overrides = tracker_parameters(scenario, tracker)
+    instruments = tracker_overrides.get('instruments', [])
+    if scenario_stereo(scenario) is not None and len(instruments) > 1:
+        # Refused here, before any node starts, rather than by the tracker at its start.
+        raise PipelineError(f'scenario {scenario!r}: the stereo tracker tracks one instrument; '
+                            f'the scenario has {len(instruments)} ({", ".join(instruments)})')
     # The simulator starts once every one of its reliable topics has a reader (the recorder)
     # and its image, camera info and joint states have two (their consumer and the recorder),
     # so nothing is published unheard however slow discovery is on a busy machine.
