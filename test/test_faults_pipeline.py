@@ -245,6 +245,17 @@ def test_out_with_files_is_refused_without_force(tmp_path):
     assert (out / 'score.json').read_text() == '{"mine": 1}\n'
 
 
+def test_a_stereo_scenario_over_compressed_transport_is_refused_before_it_starts(tmp_path):
+    # The stereo tracker reads raw images: a run would record and track no pair at all.
+    proc = _run_pipeline(['--out', str(tmp_path / 'run'), '--scenario', 'suture_stereo',
+                          '--image-transport', 'compressed', '--duration', '3'])
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert err.strip() == ("run_pipeline: error: scenario 'suture_stereo' is stereo: the stereo "
+                           'tracker takes raw images only, not --image-transport compressed')
+    assert not (tmp_path / 'run').exists()
+
+
 def test_deeply_nested_scenario_is_one_line(tmp_path):
     scenario = tmp_path / 'deep.yaml'
     scenario.write_text('a: ' + '[' * 500 + ']' * 500 + '\n')

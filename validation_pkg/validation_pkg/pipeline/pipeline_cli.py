@@ -373,8 +373,13 @@ def run(args: argparse.Namespace) -> int:
     check_out_dir(out_dir, args.force)
     net = NetworkSetup(args, resolve_share_file)
     width_px, height_px = scenario_image_size(args.scenario)
+    stereo = scenario_stereo(args.scenario) is not None
+    if stereo and net.image_transport != 'raw':
+        # The stereo tracker reads raw images: every pair would go untracked and unrecorded.
+        raise PipelineError(f'scenario {args.scenario!r} is stereo: the stereo tracker takes '
+                            f'raw images only, not --image-transport {net.image_transport}')
     # the graph is ready when the tracker has the mono camera, or both eyes, subscribed
-    ready = ready_subscribers(scenario_stereo(args.scenario) is not None)
+    ready = ready_subscribers(stereo)
     # The same node table as the launch file: the tracker's hue window follows the scenario.
     specs = pipeline_nodes(scenario=args.scenario, duration_s=args.duration,
                            bag_dir=bag_dir.resolve(), seed=args.seed,
